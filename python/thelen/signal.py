@@ -1,0 +1,235 @@
+"""Input signals: excitations and muscle-tendon lengths over time.
+
+Every signal is stored as a piecewise polynomial of degree <= 3 on its knots
+(the same representation the Rust core integrates with), so that the value,
+the derivative and the breakpoints the integrator must step onto are exact.
+
+* ``Signal.constant(v)``: one value for all time.
+* ``Signal.linear(times, values)``: piecewise linear interpolation.
+* ``Signal.cubic(times, values)``: the natural cubic spline (second
+  derivative zero at both ends) through the samples; C2 inside the span.
+  Used for muscle-tendon lengths: its derivative is the ``mtu_speed``.
+* ``Signal.steps(times, values)``: OpenSim ``ControlLinear`` with
+  ``use_steps=true``: node ``i+1``'s value holds on ``(t_i, t_i+1]``, and
+  node 0's value at ``t_0``.
+
+Values may carry a leading muscle axis: shape ``(N, K)`` for N muscles that
+share the K times. A signal is defined on ``[times[0], times[-1]]`` only;
+evaluating it outside raises ``ValueError`` (a constant is defined
+everywhere).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Signal", "as_signal"]
+
+_KINDS = ("constant", "linear", "cubic", "steps")
+
+
+def _times(times: Any, name: str) -> np.ndarray:
+    t = np.asarray(times, dtype=np.float64)
+    if t.ndim != 1:
+        raise ValueError(f"{name}: times must be 1-D, got shape {t.shape}")
+    if t.size < 2:
+        raise ValueError(f"{name}: needs at least 2 samples, got {t.size}")
+    bad = ~np.isfinite(t)
+    if bad.any():
+        raise ValueError(f"{name}: times must be finite, got {t[bad][0]!r} at index {int(np.argmax(bad))}")
+    d = np.diff(t)
+    if (d <= 0).any():
+        i = int(np.argmax(d <= 0))
+        raise ValueError(
+            f"{name}: times must be strictly increasing, but times[{i + 1}]={t[i + 1]!r} <= times[{i}]={t[i]!r}"
+        )
+    return t
+
+
+def _values(values: Any, k: int | None, name: str) -> np.ndarray:
+    v = np.asarray(values, dtype=np.float64)
+    if k is not None:
+        if v.ndim not in (1, 2) or v.shape[-1] != k:
+            raise ValueError(f"{name}: values must have shape (K,) or (N, K) with K={k} times, got {v.shape}")
+    bad = ~np.isfinite(v)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name}: values must be finite, got {v[idx]!r} at index {idx}")
+    return v
+
+
+def _natural_cubic(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Coefficients (rows, K-1, 4) of the natural cubic spline through (t, y)."""
+    k = t.size
+    h = np.diff(t)
+    rows = y.shape[0]
+    m = np.zeros((rows, k))  # second derivatives at the knots, zero at both ends
+    if k > 2:
+        n = k - 2
+        diag = 2.0 * (h[:-1] + h[1:])
+        off = h[1:-1]
+        rhs = 6.0 * ((y[:, 2:] - y[:, 1:-1]) / h[1:] - (y[:, 1:-1] - y[:, :-2]) / h[:-1])
+        # Thomas algorithm (the system is symmetric and diagonally dominant)
+        c = np.zeros(n)
+        d = np.zeros((rows, n))
+        c[0] = off[0] / diag[0] if n > 1 else 0.0
+        d[:, 0] = rhs[:, 0] / diag[0]
+        for i in range(1, n):
+            den = diag[i] - off[i - 1] * c[i - 1]
+            c[i] = off[i] / den if i < n - 1 else 0.0
+            d[:, i] = (rhs[:, i] - off[i - 1] * d[:, i - 1]) / den
+        m[:, n] = d[:, n - 1]
+        for i in range(n - 2, -1, -1):
+            m[:, i + 1] = d[:, i] - c[i] * m[:, i + 2]
+    coef = np.empty((rows, k - 1, 4))
+    coef[:, :, 0] = y[:, :-1]
+    coef[:, :, 1] = (y[:, 1:] - y[:, :-1]) / h - h * (2.0 * m[:, :-1] + m[:, 1:]) / 6.0
+    coef[:, :, 2] = m[:, :-1] / 2.0
+    coef[:, :, 3] = (m[:, 1:] - m[:, :-1]) / (6.0 * h)
+    return coef
+
+
+class Signal:
+    """A scalar (or per-muscle) function of time: see the module docstring.
+
+    >>> u = Signal.steps([0.0, 0.1, 0.2], [0.1, 0.5, 1.0])
+    >>> [float(u(t)) for t in (0.0, 0.05, 0.1, 0.1000001, 0.2)]
+    [0.1, 0.5, 0.5, 1.0, 1.0]
+    >>> lmt = Signal.cubic([0.0, 1.0, 2.0], [0.30, 0.32, 0.30])
+    >>> round(float(lmt.derivative(1.0)), 12)
+    0.0
+    """
+
+    __slots__ = ("kind", "times", "values", "coef")
+
+    def __init__(self, kind: str, times: np.ndarray | None, values: np.ndarray, coef: np.ndarray) -> None:
+        if kind not in _KINDS:
+            raise ValueError(f"Signal kind must be one of {_KINDS}, got {kind!r}")
+        self.kind = kind
+        self.times = times
+        self.values = values
+        self.coef = coef  # (rows, pieces, 4): c0 + c1 s + c2 s^2 + c3 s^3, s = t - times[piece]
+
+    # -- constructors ---------------------------------------------------------
+    @classmethod
+    def constant(cls, value: Any) -> "Signal":
+        v = _values(value, None, "Signal.constant")
+        if v.ndim > 1:
+            raise ValueError(f"Signal.constant: value must be a scalar or (N,) per muscle, got shape {v.shape}")
+        rows = v.reshape(-1)
+        coef = np.zeros((rows.size, 1, 4))
+        coef[:, 0, 0] = rows
+        return cls("constant", None, v, coef)
+
+    @classmethod
+    def linear(cls, times: Any, values: Any) -> "Signal":
+        t = _times(times, "Signal.linear")
+        v = _values(values, t.size, "Signal.linear")
+        y = np.atleast_2d(v)
+        coef = np.zeros((y.shape[0], t.size - 1, 4))
+        coef[:, :, 0] = y[:, :-1]
+        coef[:, :, 1] = np.diff(y, axis=1) / np.diff(t)
+        return cls("linear", t, v, coef)
+
+    @classmethod
+    def cubic(cls, times: Any, values: Any) -> "Signal":
+        t = _times(times, "Signal.cubic")
+        v = _values(values, t.size, "Signal.cubic")
+        return cls("cubic", t, v, _natural_cubic(t, np.atleast_2d(v)))
+
+    @classmethod
+    def steps(cls, times: Any, values: Any) -> "Signal":
+        t = _times(times, "Signal.steps")
+        v = _values(values, t.size, "Signal.steps")
+        y = np.atleast_2d(v)
+        coef = np.zeros((y.shape[0], t.size - 1, 4))
+        coef[:, :, 0] = y[:, 1:]  # piece i is (t_i, t_i+1]: node i+1's value
+        return cls("steps", t, v, coef)
+
+    # -- properties -------------------------------------------------------------
+    @property
+    def n_muscles(self) -> int | None:
+        """N when the values carry a muscle axis, else None (shared by all)."""
+        if self.kind == "constant":
+            return None if self.values.ndim == 0 else int(self.values.shape[0])
+        return None if self.values.ndim == 1 else int(self.values.shape[0])
+
+    @property
+    def span(self) -> tuple[float, float]:
+        """The closed time interval on which the signal is defined."""
+        if self.times is None:
+            return (-np.inf, np.inf)
+        return (float(self.times[0]), float(self.times[-1]))
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        """Knot times where the signal (steps) or a derivative (linear, cubic) may jump."""
+        if self.times is None:
+            return np.empty(0)
+        return self.times
+
+    def row(self, i: int) -> "Signal":
+        """The signal of muscle i (itself when the values carry no muscle axis)."""
+        if self.n_muscles is None:
+            return self
+        if self.kind == "constant":
+            return Signal("constant", None, self.values[i], self.coef[i : i + 1])
+        return Signal(self.kind, self.times, self.values[i], self.coef[i : i + 1])
+
+    # -- evaluation ---------------------------------------------------------------
+    def _piece(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.times is None:
+            return np.zeros(t.shape, dtype=np.intp), t * 0.0
+        lo, hi = self.span
+        bad = ~np.isfinite(t) | (t < lo) | (t > hi)
+        if bad.any():
+            tb = t[bad].flat[0]
+            raise ValueError(f"time {tb!r} is outside the signal's span [{lo!r}, {hi!r}]")
+        k = np.clip(np.searchsorted(self.times, t, side="left") - 1, 0, self.times.size - 2)
+        return k, t - self.times[k]
+
+    def _eval(self, t: Any, deriv: bool) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        k, s = self._piece(t)
+        c = self.coef[:, k, :]  # (rows, *t.shape, 4)
+        if deriv:
+            out = c[..., 1] + s * (2.0 * c[..., 2] + s * 3.0 * c[..., 3])
+        else:
+            out = c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
+        if self.n_muscles is None:
+            return out[0]
+        return out  # (N, *t.shape)
+
+    def __call__(self, t: Any) -> np.ndarray:
+        """Value at time(s) t; shape t.shape, or (N, *t.shape) with a muscle axis."""
+        return self._eval(t, False)
+
+    def derivative(self, t: Any) -> np.ndarray:
+        """Time derivative at t (the left derivative at a knot)."""
+        return self._eval(t, True)
+
+    def __repr__(self) -> str:
+        if self.kind == "constant":
+            return f"Signal.constant({self.values!r})"
+        shape = self.values.shape
+        return f"Signal.{self.kind}(times=[{self.times[0]!r} .. {self.times[-1]!r}], values shape {shape})"
+
+
+def as_signal(x: Any, t: np.ndarray | None = None, name: str = "signal", kind: str = "linear") -> Signal:
+    """A Signal from a Signal, a scalar / per-muscle constant, or samples on ``t``."""
+    if isinstance(x, Signal):
+        return x
+    arr = np.asarray(x, dtype=np.float64)
+    if t is not None and arr.ndim >= 1 and arr.shape[-1] == np.asarray(t).size and np.asarray(t).size > 1:
+        try:
+            return getattr(Signal, kind)(t, arr)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+    if arr.ndim <= 1:
+        try:
+            return Signal.constant(arr)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+    raise ValueError(f"{name}: expected a Signal, a scalar, or samples on the output times; got shape {arr.shape}")
