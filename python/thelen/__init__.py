@@ -11,12 +11,20 @@ from __future__ import annotations
 from .errors import EquilibriumError, FileFormatError, SimulationError, ThelenError, UnknownMuscleError
 from .params import DEFAULTS, FIELDS, MuscleParams
 from .signal import Signal
+from . import curves, reference
+from .model import OUTPUTS, Evaluation, derivatives, evaluate
 
 __all__ = [
     "MuscleParams",
     "FIELDS",
     "DEFAULTS",
     "Signal",
+    "evaluate",
+    "derivatives",
+    "Evaluation",
+    "OUTPUTS",
+    "curves",
+    "reference",
     "ThelenError",
     "EquilibriumError",
     "SimulationError",

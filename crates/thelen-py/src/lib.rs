@@ -1,0 +1,229 @@
+//! PyO3 glue for `thelen._core`: shape and dtype checks, copy in, release
+//! the interpreter, compute in the Rust core, convert errors. No model code.
+
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+
+use thelen::batch::{self, Column, ParamColumns, StateColumns};
+use thelen::curves;
+use thelen::ThelenError;
+
+type Arr<'py> = PyReadonlyArray1<'py, f64>;
+
+fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
+    a.as_slice().map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array")))
+}
+
+fn column<'a>(a: &'a Arr<'_>, name: &str, n: usize) -> PyResult<Column<'a>> {
+    let c = Column(slice(a, name)?);
+    if !c.fits(n) {
+        return Err(PyValueError::new_err(format!("{name}: length {} is neither 1 nor {n}", c.0.len())));
+    }
+    Ok(c)
+}
+
+fn param_columns<'a>(params: &'a [Arr<'_>], n: usize) -> PyResult<ParamColumns<'a>> {
+    if params.len() != 15 {
+        return Err(PyValueError::new_err(format!("expected 15 parameter arrays, got {}", params.len())));
+    }
+    let mut cols = [Column(&[][..]); 15];
+    for (k, p) in params.iter().enumerate() {
+        cols[k] = column(p, thelen::params::FIELDS[k], n)?;
+    }
+    Ok(ParamColumns(cols))
+}
+
+/// Run `f` on a pool of `threads` threads (None: rayon's global pool).
+fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Send) -> PyResult<T> {
+    match threads {
+        None | Some(0) => Ok(f()),
+        Some(k) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(k)
+                .build()
+                .map_err(|e| PyRuntimeError::new_err(format!("cannot start {k} threads: {e}")))?;
+            Ok(pool.install(f))
+        }
+    }
+}
+
+/// A core error as a Python exception: ValueError(message, index).
+fn state_error(index: usize, e: ThelenError) -> PyErr {
+    PyValueError::new_err((e.to_string(), index))
+}
+
+fn zeros<'py>(py: Python<'py>, n: usize) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::<f64>::zeros(py, n, false)
+}
+
+#[pyfunction]
+#[pyo3(signature = (params, activation, fiber_length, mtu_length, excitation, mtu_speed, n, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate<'py>(
+    py: Python<'py>,
+    params: Vec<Arr<'py>>,
+    activation: Arr<'py>,
+    fiber_length: Arr<'py>,
+    mtu_length: Arr<'py>,
+    excitation: Option<Arr<'py>>,
+    mtu_speed: Arr<'py>,
+    n: usize,
+    threads: Option<usize>,
+) -> PyResult<Vec<Bound<'py, PyArray1<f64>>>> {
+    let pc = param_columns(&params, n)?;
+    let states = StateColumns {
+        activation: column(&activation, "activation", n)?,
+        fiber_length: column(&fiber_length, "fiber_length", n)?,
+        mtu_length: column(&mtu_length, "mtu_length", n)?,
+        excitation: match &excitation {
+            Some(e) => Some(column(e, "excitation", n)?),
+            None => None,
+        },
+        mtu_speed: column(&mtu_speed, "mtu_speed", n)?,
+    };
+    let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..thelen::OUTPUTS.len()).map(|_| zeros(py, n)).collect();
+    let mut views: Vec<_> = outs.iter().map(|o| o.readwrite()).collect();
+    let mut slices: Vec<&mut [f64]> = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array")).collect();
+    let mut arr: [&mut [f64]; 17] = std::array::from_fn(|_| &mut [][..]);
+    for (k, s) in slices.drain(..).enumerate() {
+        arr[k] = s;
+    }
+    let res = py.detach(|| with_threads(threads, || batch::evaluate_many(&pc, &states, n, &mut arr)))?;
+    res.map_err(|(i, e)| state_error(i, e))?;
+    drop(views);
+    Ok(outs)
+}
+
+#[pyfunction]
+#[pyo3(signature = (params, excitation, activation, fiber_length, mtu_length, mtu_speed, n, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn derivatives<'py>(
+    py: Python<'py>,
+    params: Vec<Arr<'py>>,
+    excitation: Arr<'py>,
+    activation: Arr<'py>,
+    fiber_length: Arr<'py>,
+    mtu_length: Arr<'py>,
+    mtu_speed: Arr<'py>,
+    n: usize,
+    threads: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    let pc = param_columns(&params, n)?;
+    let states = StateColumns {
+        activation: column(&activation, "activation", n)?,
+        fiber_length: column(&fiber_length, "fiber_length", n)?,
+        mtu_length: column(&mtu_length, "mtu_length", n)?,
+        excitation: Some(column(&excitation, "excitation", n)?),
+        mtu_speed: column(&mtu_speed, "mtu_speed", n)?,
+    };
+    let da = zeros(py, n);
+    let dl = zeros(py, n);
+    {
+        let mut va = da.readwrite();
+        let mut vl = dl.readwrite();
+        let sa = va.as_slice_mut().expect("fresh array");
+        let sl = vl.as_slice_mut().expect("fresh array");
+        let res = py.detach(|| with_threads(threads, || batch::derivatives_many(&pc, &states, n, sa, sl)))?;
+        res.map_err(|(i, e)| state_error(i, e))?;
+    }
+    Ok((da, dl))
+}
+
+/// Apply a curve elementwise over columns broadcast to `n`.
+fn curve<'py, const K: usize>(
+    py: Python<'py>,
+    names: [&str; K],
+    args: [&Arr<'py>; K],
+    n: usize,
+    f: impl Fn([f64; K]) -> f64 + Sync,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let mut cols = [Column(&[][..]); K];
+    for k in 0..K {
+        cols[k] = column(args[k], names[k], n)?;
+    }
+    let out = zeros(py, n);
+    {
+        let mut v = out.readwrite();
+        let s = v.as_slice_mut().expect("fresh array");
+        py.detach(|| {
+            for (i, o) in s.iter_mut().enumerate() {
+                *o = f(std::array::from_fn(|k| cols[k].at(i)));
+            }
+        });
+    }
+    Ok(out)
+}
+
+#[pyfunction]
+fn active_force_length<'py>(py: Python<'py>, norm_fiber_length: Arr<'py>, kshape_active: Arr<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    curve(py, ["norm_fiber_length", "kshape_active"], [&norm_fiber_length, &kshape_active], n, |x| {
+        curves::active_force_length(x[0], x[1])
+    })
+}
+
+#[pyfunction]
+fn passive_force_length<'py>(
+    py: Python<'py>,
+    norm_fiber_length: Arr<'py>,
+    fmax_muscle_strain: Arr<'py>,
+    kshape_passive: Arr<'py>,
+    n: usize,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    curve(
+        py,
+        ["norm_fiber_length", "fmax_muscle_strain", "kshape_passive"],
+        [&norm_fiber_length, &fmax_muscle_strain, &kshape_passive],
+        n,
+        |x| curves::passive_force_length(x[0], x[1], x[2]),
+    )
+}
+
+#[pyfunction]
+fn tendon_force_length<'py>(py: Python<'py>, tendon_strain: Arr<'py>, fmax_tendon_strain: Arr<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    curve(py, ["tendon_strain", "fmax_tendon_strain"], [&tendon_strain, &fmax_tendon_strain], n, |x| {
+        curves::tendon_force_length(x[0], x[1])
+    })
+}
+
+#[pyfunction]
+fn force_velocity<'py>(py: Python<'py>, norm_fiber_velocity: Arr<'py>, af: Arr<'py>, flen: Arr<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    curve(py, ["norm_fiber_velocity", "af", "flen"], [&norm_fiber_velocity, &af, &flen], n, |x| {
+        curves::force_velocity(x[0], x[1], x[2])
+    })
+}
+
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn force_velocity_inverse<'py>(
+    py: Python<'py>,
+    contractile_force: Arr<'py>,
+    activation: Arr<'py>,
+    active_force_length: Arr<'py>,
+    af: Arr<'py>,
+    flen: Arr<'py>,
+    damping: Arr<'py>,
+    n: usize,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    curve(
+        py,
+        ["contractile_force", "activation", "active_force_length", "af", "flen", "damping"],
+        [&contractile_force, &activation, &active_force_length, &af, &flen, &damping],
+        n,
+        |x| curves::force_velocity_inverse(x[0], x[1], x[2], x[3], x[4], x[5]),
+    )
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("OUTPUTS", thelen::OUTPUTS.to_vec())?;
+    m.add("FIELDS", thelen::params::FIELDS.to_vec())?;
+    m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(derivatives, m)?)?;
+    m.add_function(wrap_pyfunction!(active_force_length, m)?)?;
+    m.add_function(wrap_pyfunction!(passive_force_length, m)?)?;
+    m.add_function(wrap_pyfunction!(tendon_force_length, m)?)?;
+    m.add_function(wrap_pyfunction!(force_velocity, m)?)?;
+    m.add_function(wrap_pyfunction!(force_velocity_inverse, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,19 @@
+//! thelen: the Thelen 2003 muscle-tendon model, exactly as the seed
+//! (C. T. John, "Complete Description of the Thelen2003Muscle Model", the
+//! OpenSim 2.x `Thelen2003Muscle`) describes it, after D. G. Thelen (2003),
+//! "Adjustment of muscle mechanics model parameters to simulate dynamic
+//! contractions in older adults", J Biomech Eng 125:70-77.
+//!
+//! One file per concept: `params`, `curves`, `muscle`, `equilibrium`,
+//! `dopri5` (the integrator), `batch` (rayon over independent muscles),
+//! `error`.
+
+pub mod batch;
+pub mod curves;
+pub mod error;
+pub mod muscle;
+pub mod params;
+
+pub use error::ThelenError;
+pub use muscle::{derivatives, evaluate, Outputs, OUTPUTS};
+pub use params::MuscleParams;

@@ -1,0 +1,241 @@
+//! The muscle at one instant: pennation, tendon, fiber forces, the fiber
+//! velocity from the inverted force-velocity relation, the activation rate
+//! (seed, "Muscle Model"), and every output quantity.
+//!
+//! Names, order and one-line comments follow `python/thelen/reference.py`.
+
+use crate::curves::{active_force_length, force_velocity_inverse, passive_force_length, tendon_force_length, EPSILON};
+use crate::params::MuscleParams;
+
+/// seed-reading: a tendon force below sqrt(machine epsilon) (normalized) is negligible at alpha = pi/2
+pub const SINGULAR_FORCE: f64 = 1.4901161193847656e-8;
+
+/// Seed: alpha = asin(w / lM) with w = l0 sin(alpha0); 0 if w/lM <= 0, pi/2 if w/lM >= 1.
+///
+/// Returns (alpha, cos alpha), cos alpha = sqrt(1 - (w/lM)^2) inside (seed-reading).
+#[inline]
+pub fn pennation(fiber_length: f64, optimal_fiber_length: f64, pennation_angle_at_optimal: f64) -> (f64, f64) {
+    let w = optimal_fiber_length * pennation_angle_at_optimal.sin(); // muscle width, constant
+    let x = if fiber_length == 0.0 { 0.0 } else { w / fiber_length };
+    if x <= 0.0 {
+        (0.0, 1.0)
+    } else if x >= 1.0 {
+        (std::f64::consts::FRAC_PI_2, 0.0)
+    } else {
+        (x.asin(), (1.0 - x * x).sqrt())
+    }
+}
+
+/// cos(alpha) alone, from the muscle width: the hot path needs no trigonometry.
+#[inline(always)]
+pub fn cos_pennation(fiber_length: f64, muscle_width: f64) -> f64 {
+    let x = if fiber_length == 0.0 { 0.0 } else { muscle_width / fiber_length };
+    if x <= 0.0 {
+        1.0
+    } else if x >= 1.0 {
+        0.0
+    } else {
+        (1.0 - x * x).sqrt()
+    }
+}
+
+/// Seed: Vmax = (5 + 5a) l0, i.e. (Vmax0 + a (Vmax - Vmax0)) l0; Vmax l0 once a >= 1.
+#[inline(always)]
+pub fn max_contraction_velocity(activation: f64, optimal_fiber_length: f64, vmax: f64, vmax0: f64) -> f64 {
+    let a = activation;
+    (if a < 1.0 { vmax0 + a * (vmax - vmax0) } else { vmax }) * optimal_fiber_length
+}
+
+/// Seed: da/dt = (u - a) / tau_act if u >= a, else (u - a) / tau_deact.
+#[inline(always)]
+pub fn activation_rate(
+    excitation: f64,
+    activation: f64,
+    activation_time_constant: f64,
+    deactivation_time_constant: f64,
+) -> f64 {
+    let (u, a) = (excitation, activation);
+    if u >= a {
+        (u - a) / activation_time_constant
+    } else {
+        (u - a) / deactivation_time_constant
+    }
+}
+
+/// The names of `Outputs`' fields, in order (the keys of Python's result).
+pub const OUTPUTS: [&str; 17] = [
+    "norm_fiber_length",
+    "pennation_angle",
+    "cos_pennation",
+    "tendon_length",
+    "tendon_strain",
+    "norm_tendon_force",
+    "tendon_force",
+    "active_force_length",
+    "passive_force_length",
+    "active_fiber_force",
+    "passive_fiber_force",
+    "contractile_force",
+    "force_velocity",
+    "max_contraction_velocity",
+    "norm_fiber_velocity",
+    "fiber_velocity",
+    "activation_rate",
+];
+
+/// Every quantity the seed defines, at one instant. Forces in N, lengths in
+/// m, velocities in m/s, except the normalized ones (named `norm_*`, the
+/// curves, and `force_velocity`).
+///
+/// At alpha = pi/2 (fiber no longer than the muscle width) the contractile
+/// force F^CE = F^T / cos(alpha) - F^PE divides by zero: `contractile_force`
+/// and `force_velocity` are NaN there by definition (undefined), and the
+/// fiber velocity follows the seed-reading's rule instead.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Outputs {
+    pub norm_fiber_length: f64,
+    pub pennation_angle: f64,
+    pub cos_pennation: f64,
+    pub tendon_length: f64,
+    pub tendon_strain: f64,
+    pub norm_tendon_force: f64,
+    pub tendon_force: f64,
+    pub active_force_length: f64,
+    pub passive_force_length: f64,
+    pub active_fiber_force: f64,
+    pub passive_fiber_force: f64,
+    pub contractile_force: f64,
+    pub force_velocity: f64,
+    pub max_contraction_velocity: f64,
+    pub norm_fiber_velocity: f64,
+    pub fiber_velocity: f64,
+    /// NaN when no excitation was given.
+    pub activation_rate: f64,
+}
+
+impl Outputs {
+    /// The fields in `OUTPUTS` order.
+    pub fn to_array(&self) -> [f64; 17] {
+        [
+            self.norm_fiber_length,
+            self.pennation_angle,
+            self.cos_pennation,
+            self.tendon_length,
+            self.tendon_strain,
+            self.norm_tendon_force,
+            self.tendon_force,
+            self.active_force_length,
+            self.passive_force_length,
+            self.active_fiber_force,
+            self.passive_fiber_force,
+            self.contractile_force,
+            self.force_velocity,
+            self.max_contraction_velocity,
+            self.norm_fiber_velocity,
+            self.fiber_velocity,
+            self.activation_rate,
+        ]
+    }
+}
+
+/// The model at one instant: every quantity the seed defines.
+///
+/// `excitation` may be NaN (no excitation given): `activation_rate` is then NaN.
+#[inline]
+pub fn evaluate(
+    p: &MuscleParams,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    excitation: f64,
+    mtu_speed: f64,
+) -> Outputs {
+    let l0 = p.optimal_fiber_length;
+    let f0 = p.max_isometric_force;
+    let a = activation;
+    let lm = fiber_length;
+
+    let norm_fiber_length = lm / l0; // lM / l0
+    let (alpha, cos_alpha) = pennation(lm, l0, p.pennation_angle_at_optimal);
+    let tendon_length = mtu_length - lm * cos_alpha; // seed: lT = lMT - lM cos(alpha)
+    let tendon_strain = tendon_length / p.tendon_slack_length - 1.0; // seed: eT = (lT - lTs) / lTs
+    let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain); // F^T / F0
+    let fl = active_force_length(norm_fiber_length, p.kshape_active);
+    let fpe = passive_force_length(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive);
+    let vmax = max_contraction_velocity(a, l0, p.vmax, p.vmax0);
+
+    let (fce, fv, norm_fiber_velocity, fiber_velocity);
+    if cos_alpha == 0.0 {
+        // seed-reading: at alpha = pi/2 the fiber is still if the tendon force is
+        // negligible, else the tendon is rigid and the fiber follows the MTU speed
+        let v_singular = if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed };
+        fce = f64::NAN;
+        fv = f64::NAN;
+        fiber_velocity = v_singular;
+        norm_fiber_velocity = v_singular / vmax;
+    } else {
+        fce = fse / cos_alpha - fpe; // seed: F^CE = F^T / cos(alpha) - F^PE
+        let fa_floor = (if a < EPSILON { EPSILON } else { a }) * fl;
+        fv = fce / fa_floor; // seed: F_V = F^CE / Fa
+        let v_norm = force_velocity_inverse(fce, a, fl, p.af, p.flen, p.damping);
+        fiber_velocity = v_norm * vmax;
+        norm_fiber_velocity = v_norm;
+    }
+
+    Outputs {
+        norm_fiber_length,
+        pennation_angle: alpha,
+        cos_pennation: cos_alpha,
+        tendon_length,
+        tendon_strain,
+        norm_tendon_force: fse,
+        tendon_force: f0 * fse,
+        active_force_length: fl,
+        passive_force_length: fpe,
+        active_fiber_force: f0 * a * fl,
+        passive_fiber_force: f0 * fpe,
+        contractile_force: f0 * fce,
+        force_velocity: fv,
+        max_contraction_velocity: vmax,
+        norm_fiber_velocity,
+        fiber_velocity,
+        activation_rate: activation_rate(excitation, a, p.activation_time_constant, p.deactivation_time_constant),
+    }
+}
+
+/// The fiber velocity (m/s) alone: the hot path of `derivatives`.
+#[inline(always)]
+pub fn fiber_velocity(p: &MuscleParams, activation: f64, fiber_length: f64, mtu_length: f64, mtu_speed: f64) -> f64 {
+    let l0 = p.optimal_fiber_length;
+    let a = activation;
+    let lm = fiber_length;
+    let norm_fiber_length = lm / l0;
+    let cos_alpha = cos_pennation(lm, p.muscle_width());
+    let tendon_length = mtu_length - lm * cos_alpha;
+    let tendon_strain = tendon_length / p.tendon_slack_length - 1.0;
+    let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain);
+    if cos_alpha == 0.0 {
+        return if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed };
+    }
+    let fl = active_force_length(norm_fiber_length, p.kshape_active);
+    let fpe = passive_force_length(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive);
+    let fce = fse / cos_alpha - fpe;
+    let v_norm = force_velocity_inverse(fce, a, fl, p.af, p.flen, p.damping);
+    v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0)
+}
+
+/// The state derivatives (da/dt, dlM/dt) that an integrator calls.
+#[inline(always)]
+pub fn derivatives(
+    p: &MuscleParams,
+    excitation: f64,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    mtu_speed: f64,
+) -> (f64, f64) {
+    (
+        activation_rate(excitation, activation, p.activation_time_constant, p.deactivation_time_constant),
+        fiber_velocity(p, activation, fiber_length, mtu_length, mtu_speed),
+    )
+}

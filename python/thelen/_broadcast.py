@@ -1,0 +1,61 @@
+"""Broadcasting helpers shared by the public functions: NumPy's rules in
+Python, flat contiguous columns (length 1 or n) for the Rust core."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .params import FIELDS, MuscleParams
+
+
+def as_params(params: Any) -> MuscleParams:
+    """A MuscleParams from a MuscleParams or a mapping of fields."""
+    if isinstance(params, MuscleParams):
+        return params
+    if isinstance(params, dict):
+        return MuscleParams.from_dict(params)
+    raise TypeError(f"params must be a thelen.MuscleParams (or a dict of its fields), got {type(params).__name__}")
+
+
+def as_float(name: str, value: Any) -> np.ndarray:
+    """A float64 array of an input, with a message naming it if it is not numeric."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: not a number or array of numbers ({value!r})") from exc
+
+
+def broadcast_shape(named: dict[str, np.ndarray], params: MuscleParams | None = None) -> tuple[int, ...]:
+    shapes = {k: v.shape for k, v in named.items()}
+    if params is not None:
+        shapes["params"] = params.shape
+    try:
+        return np.broadcast_shapes(*shapes.values())
+    except ValueError:
+        desc = ", ".join(f"{k} {s}" for k, s in shapes.items() if s)
+        raise ValueError(f"shapes do not broadcast together: {desc}") from None
+
+
+def column(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """x as a flat contiguous column: length 1 if it is one value, else prod(shape)."""
+    if x.size == 1:
+        return np.ascontiguousarray(x.reshape(1), dtype=np.float64)
+    return np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).reshape(-1)
+
+
+def param_columns(params: MuscleParams, shape: tuple[int, ...]) -> list[np.ndarray]:
+    vals = params._values  # validated, read-only arrays
+    return [column(vals[k], shape) for k in FIELDS]
+
+
+def state_error(exc: ValueError, shape: tuple[int, ...]) -> ValueError:
+    """Turn the core's ValueError(message, flat_index) into one that names the index."""
+    if len(exc.args) == 2 and isinstance(exc.args[1], int):
+        msg, flat = exc.args
+        if shape:
+            idx = tuple(int(i) for i in np.unravel_index(flat, shape))
+            return ValueError(f"{msg} (at index {idx})")
+        return ValueError(msg)
+    return exc

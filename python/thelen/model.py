@@ -1,0 +1,212 @@
+"""The model at one instant: ``evaluate`` and ``derivatives``.
+
+Both run in the Rust core (``thelen._core``) on whole arrays with the
+interpreter released; ``thelen.reference`` holds the literal NumPy
+transcription of the seed that they are tested against.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterator
+
+import numpy as np
+
+from . import _core
+from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
+
+__all__ = ["evaluate", "derivatives", "Evaluation", "OUTPUTS"]
+
+#: The quantities of an Evaluation, in the core's order.
+OUTPUTS: tuple[str, ...] = tuple(_core.OUTPUTS)
+
+_UNITS = {
+    "norm_fiber_length": "optimal fiber lengths",
+    "pennation_angle": "rad",
+    "cos_pennation": "",
+    "tendon_length": "m",
+    "tendon_strain": "",
+    "norm_tendon_force": "max isometric forces",
+    "tendon_force": "N",
+    "active_force_length": "",
+    "passive_force_length": "max isometric forces",
+    "active_fiber_force": "N",
+    "passive_fiber_force": "N",
+    "contractile_force": "N",
+    "force_velocity": "",
+    "max_contraction_velocity": "m/s",
+    "norm_fiber_velocity": "max contraction velocities",
+    "fiber_velocity": "m/s",
+    "activation_rate": "1/s",
+}
+
+
+class Evaluation:
+    """Every quantity of the model at one instant, as NumPy arrays of one shape.
+
+    Attributes (seed's symbols in brackets):
+
+    - ``norm_fiber_length`` [lM/l0]
+    - ``pennation_angle`` [alpha, rad], ``cos_pennation`` [cos alpha]
+    - ``tendon_length`` [lT = lMT - lM cos alpha, m], ``tendon_strain`` [eT = lT/lTs - 1]
+    - ``norm_tendon_force`` [F^T/F0], ``tendon_force`` [F^T = F^MT, N]
+    - ``active_force_length`` [fl], ``passive_force_length`` [F^PE/F0]
+    - ``active_fiber_force`` [Fa = a F0 fl, N], ``passive_fiber_force`` [F^PE, N]
+    - ``contractile_force`` [F^CE = F^T/cos alpha - F^PE, N]
+    - ``force_velocity`` [F^CE / Fa, with Fa's activation floored at 1e-6 as in
+      the inverse force-velocity]
+    - ``max_contraction_velocity`` [Vmax = (Vmax0 + a (Vmax - Vmax0)) l0, m/s]
+    - ``norm_fiber_velocity`` [in units of that Vmax], ``fiber_velocity`` [m/s]
+    - ``activation_rate`` [da/dt, 1/s], only when an excitation was given.
+
+    At alpha = pi/2 (fiber no longer than the muscle width) F^CE divides by
+    zero: ``contractile_force`` and ``force_velocity`` are NaN there, by
+    definition, and the fiber velocity is zero if the normalized tendon force
+    is below sqrt(machine epsilon), else the muscle-tendon speed (rigid
+    tendon), as ``shared/spec/seed-reading.md`` reads the implementation.
+    """
+
+    __slots__ = ("_data", "shape")
+
+    def __init__(self, data: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
+        self._data = data
+        self.shape = shape
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self._data[name]
+        except KeyError:
+            if name == "activation_rate":
+                raise AttributeError("activation_rate needs an excitation: evaluate(..., excitation=u)") from None
+            raise AttributeError(f"Evaluation has no quantity {name!r}; quantities are {', '.join(self._data)}") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._data[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._data
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def keys(self):
+        return self._data.keys()
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return dict(self._data)
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(self._data))
+
+    def __repr__(self) -> str:
+        if self.shape == ():
+            rows = [f"  {k} = {float(v):.10g} {_UNITS.get(k, '')}".rstrip() for k, v in self._data.items()]
+            return "Evaluation(\n" + "\n".join(rows) + "\n)"
+        return f"Evaluation(shape={self.shape}, quantities: {', '.join(self._data)})"
+
+
+def _states(**named: Any) -> dict[str, np.ndarray]:
+    return {k: as_float(k, v) for k, v in named.items() if v is not None}
+
+
+def evaluate(
+    params: Any,
+    activation: Any,
+    fiber_length: Any,
+    mtu_length: Any,
+    excitation: Any = None,
+    mtu_speed: Any = 0.0,
+    *,
+    threads: int | None = None,
+) -> Evaluation:
+    """The model at one instant, for scalars or arrays (NumPy broadcasting).
+
+    Parameters
+    ----------
+    params : MuscleParams
+        One muscle, or a set of muscles (fields of shape (N,) broadcast
+        against the states).
+    activation : array_like
+        a, in [0, 1].
+    fiber_length : array_like
+        lM in m, > 0.
+    mtu_length : array_like
+        lMT in m, > 0, at least the fiber's projection lM cos(alpha).
+    excitation : array_like, optional
+        u in [0, 1]; gives ``activation_rate``.
+    mtu_speed : array_like
+        d lMT/dt in m/s; used only at pennation pi/2 (see ``Evaluation``).
+    threads : int, optional
+        Worker threads (default: all cores).
+
+    Returns
+    -------
+    Evaluation
+        Every quantity as arrays in the broadcast shape.
+
+    Raises
+    ------
+    ValueError
+        An input outside its domain, naming the input, the value and the index.
+    """
+    params = as_params(params)
+    states = _states(activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, excitation=excitation, mtu_speed=mtu_speed)
+    shape = broadcast_shape(states, params)
+    n = int(np.prod(shape, dtype=np.int64))
+    cols = {k: column(v, shape) for k, v in states.items()}
+    if n == 0:
+        names = OUTPUTS if excitation is not None else OUTPUTS[:-1]
+        return Evaluation({k: np.empty(shape) for k in names}, shape)
+    try:
+        outs = _core.evaluate(
+            param_columns(params, shape),
+            cols["activation"],
+            cols["fiber_length"],
+            cols["mtu_length"],
+            cols.get("excitation"),
+            cols["mtu_speed"],
+            n,
+            threads,
+        )
+    except ValueError as exc:
+        raise state_error(exc, shape) from None
+    data = {k: v.reshape(shape) for k, v in zip(OUTPUTS, outs)}
+    if excitation is None:
+        del data["activation_rate"]
+    return Evaluation(data, shape)
+
+
+def derivatives(
+    params: Any,
+    excitation: Any,
+    activation: Any,
+    fiber_length: Any,
+    mtu_length: Any,
+    mtu_speed: Any = 0.0,
+    *,
+    threads: int | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The state derivatives ``(activation_rate, fiber_velocity)`` (1/s, m/s).
+
+    The function an integrator calls; same inputs and checks as ``evaluate``.
+    """
+    params = as_params(params)
+    states = _states(excitation=excitation, activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, mtu_speed=mtu_speed)
+    shape = broadcast_shape(states, params)
+    n = int(np.prod(shape, dtype=np.int64))
+    if n == 0:
+        return np.empty(shape), np.empty(shape)
+    cols = {k: column(v, shape) for k, v in states.items()}
+    try:
+        da, dl = _core.derivatives(
+            param_columns(params, shape),
+            cols["excitation"],
+            cols["activation"],
+            cols["fiber_length"],
+            cols["mtu_length"],
+            cols["mtu_speed"],
+            n,
+            threads,
+        )
+    except ValueError as exc:
+        raise state_error(exc, shape) from None
+    return da.reshape(shape), dl.reshape(shape)
