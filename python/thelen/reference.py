@@ -15,6 +15,8 @@ All functions take NumPy arrays (or scalars) and broadcast.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # ---------------------------------------------------------------------------
@@ -30,13 +32,34 @@ EXTRAP = 0.95  # seed: extrapolate above 0.95 Fa Flen
 SINGULAR_FORCE = float(np.sqrt(np.finfo(float).eps))  # seed-reading: negligible tendon force at alpha = pi/2
 
 
+# Elementwise C-library functions. NumPy's own SIMD exp/sin/arcsin may round
+# differently (by an ulp) from the C library's, which the Rust core calls; the
+# inverse force-velocity's extrapolation slopes amplify an ulp of Fa a
+# million-fold, so the oracle uses the same functions as the core.
+_vexp = np.frompyfunc(math.exp, 1, 1)
+_vsin = np.frompyfunc(math.sin, 1, 1)
+_vasin = np.frompyfunc(math.asin, 1, 1)
+
+
+def exp(x):
+    return np.asarray(_vexp(np.asarray(x, dtype=float)), dtype=float)
+
+
+def sin(x):
+    return np.asarray(_vsin(np.asarray(x, dtype=float)), dtype=float)
+
+
+def arcsin(x):
+    return np.asarray(_vasin(np.asarray(x, dtype=float)), dtype=float)
+
+
 # ---------------------------------------------------------------------------
 # Curves (seed, Figure 1), normalized
 # ---------------------------------------------------------------------------
 def active_force_length(norm_fiber_length, kshape_active=0.5):
     """Seed: fl(lM) = exp(-(lM - 1)^2 / gamma), the Gaussian active force-length."""
     x = np.asarray(norm_fiber_length, dtype=float)
-    return np.exp(-((x - 1.0) ** 2) / kshape_active)
+    return exp(-((x - 1.0) ** 2) / kshape_active)
 
 
 def passive_force_length(norm_fiber_length, fmax_muscle_strain=0.6, kshape_passive=4.0):
@@ -45,7 +68,7 @@ def passive_force_length(norm_fiber_length, fmax_muscle_strain=0.6, kshape_passi
     e0 = fmax_muscle_strain
     k = kshape_passive
     linear = 1.0 + (k / e0) * (x - (1.0 + e0))  # lM > 1 + eps_0^M
-    exponential = np.exp(k * (x - 1.0) / e0) / np.exp(k)  # lM <= 1 + eps_0^M
+    exponential = exp(k * (x - 1.0) / e0) / exp(k)  # lM <= 1 + eps_0^M
     return np.where(x > 1.0 + e0, linear, exponential)
 
 
@@ -55,7 +78,7 @@ def tendon_force_length(tendon_strain, fmax_tendon_strain=0.033):
     e_toe = TOE_STRAIN_FRACTION * fmax_tendon_strain
     k_lin = KLIN_NUMERATOR / fmax_tendon_strain
     linear = k_lin * (e - e_toe) + FTOE  # eT > eps_toe
-    toe = FTOE * (np.exp(KTOE * e / e_toe) - 1.0) / (np.exp(KTOE) - 1.0)  # 0 < eT <= eps_toe
+    toe = FTOE * (exp(KTOE * e / e_toe) - 1.0) / (exp(KTOE) - 1.0)  # 0 < eT <= eps_toe
     slack = np.zeros_like(e)  # eT <= 0
     f = np.where(e > e_toe, linear, np.where(e > 0.0, toe, slack))
     return f + TENDON_FLOOR * (1.0 + e)
@@ -125,12 +148,12 @@ def pennation(fiber_length, optimal_fiber_length, pennation_angle_at_optimal):
     Returns (alpha, cos alpha), cos alpha = sqrt(1 - (w/lM)^2) inside (seed-reading).
     """
     lm = np.asarray(fiber_length, dtype=float)
-    w = optimal_fiber_length * np.sin(pennation_angle_at_optimal)  # muscle width, constant
+    w = optimal_fiber_length * sin(pennation_angle_at_optimal)  # muscle width, constant
     with np.errstate(divide="ignore", invalid="ignore"):
         x = np.where(lm == 0.0, 0.0, w / lm)
     inside = (x > 0.0) & (x < 1.0)
     xs = np.where(inside, x, 0.0)
-    alpha = np.where(x <= 0.0, 0.0, np.where(x >= 1.0, np.pi / 2, np.arcsin(xs)))
+    alpha = np.where(x <= 0.0, 0.0, np.where(x >= 1.0, np.pi / 2, arcsin(xs)))
     cos_alpha = np.where(x <= 0.0, 1.0, np.where(x >= 1.0, 0.0, np.sqrt(1.0 - xs * xs)))
     return alpha, cos_alpha
 

@@ -53,8 +53,10 @@ fn state_error(index: usize, e: ThelenError) -> PyErr {
     PyValueError::new_err((e.to_string(), index))
 }
 
+/// A new, uninitialised array: every element is written before it is returned.
 fn zeros<'py>(py: Python<'py>, n: usize) -> Bound<'py, PyArray1<f64>> {
-    PyArray1::<f64>::zeros(py, n, false)
+    // SAFETY: the callers write all n elements (or drop the array on error).
+    unsafe { PyArray1::<f64>::new(py, n, false) }
 }
 
 #[pyfunction]

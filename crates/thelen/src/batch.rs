@@ -185,7 +185,7 @@ pub fn derivatives_many(
     let pa = Out(activation_rate.as_mut_ptr());
     let pv = Out(fiber_velocity.as_mut_ptr());
     let uniform = params.is_uniform();
-    let p0 = params.at(0);
+    let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let (pa, pv) = (pa, pv);
         for i in start..end {
@@ -195,8 +195,8 @@ pub fn derivatives_many(
             let u = excitation.at(i);
             let vmt = states.mtu_speed.at(i);
             check_state(a, lm, lmt, Some(u), vmt).map_err(|e| (i, e))?;
-            let p = if uniform { p0 } else { params.at(i) };
-            let (da, dl) = muscle::derivatives(&p, u, a, lm, lmt, vmt);
+            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let (da, dl) = muscle::derivatives(&m, u, a, lm, lmt, vmt);
             if !dl.is_finite() {
                 return Err((i, bad("fiber_length", lm, "within the range where the active force-length is > 0")));
             }

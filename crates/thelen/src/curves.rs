@@ -31,13 +31,19 @@ pub fn active_force_length(norm_fiber_length: f64, kshape_active: f64) -> f64 {
 /// Seed: F^PE(lM), exponential up to 1 + eps_0^M, affine (slope kPE/eps_0^M) above.
 #[inline(always)]
 pub fn passive_force_length(norm_fiber_length: f64, fmax_muscle_strain: f64, kshape_passive: f64) -> f64 {
+    passive_force_length_with(norm_fiber_length, fmax_muscle_strain, kshape_passive, kshape_passive.exp())
+}
+
+/// `passive_force_length` with exp(kPE) given (computed once per muscle on the hot path).
+#[inline(always)]
+pub fn passive_force_length_with(norm_fiber_length: f64, fmax_muscle_strain: f64, kshape_passive: f64, exp_kshape_passive: f64) -> f64 {
     let x = norm_fiber_length;
     let e0 = fmax_muscle_strain;
     let k = kshape_passive;
     if x > 1.0 + e0 {
         1.0 + (k / e0) * (x - (1.0 + e0)) // lM > 1 + eps_0^M
     } else {
-        (k * (x - 1.0) / e0).exp() / k.exp() // lM <= 1 + eps_0^M
+        (k * (x - 1.0) / e0).exp() / exp_kshape_passive // lM <= 1 + eps_0^M
     }
 }
 

@@ -15,5 +15,5 @@ pub mod muscle;
 pub mod params;
 
 pub use error::ThelenError;
-pub use muscle::{derivatives, evaluate, Outputs, OUTPUTS};
+pub use muscle::{derivatives, evaluate, Muscle, Outputs, OUTPUTS};
 pub use params::MuscleParams;

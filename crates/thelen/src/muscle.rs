@@ -4,7 +4,10 @@
 //!
 //! Names, order and one-line comments follow `python/thelen/reference.py`.
 
-use crate::curves::{active_force_length, force_velocity_inverse, passive_force_length, tendon_force_length, EPSILON};
+use crate::curves::{
+    active_force_length, force_velocity_inverse, passive_force_length, passive_force_length_with, tendon_force_length,
+    EPSILON,
+};
 use crate::params::MuscleParams;
 
 /// seed-reading: a tendon force below sqrt(machine epsilon) (normalized) is negligible at alpha = pi/2
@@ -203,14 +206,31 @@ pub fn evaluate(
     }
 }
 
+/// Per-muscle constants of the hot path, computed once: the muscle width
+/// w = l0 sin(alpha0) and exp(kPE).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Muscle {
+    pub p: MuscleParams,
+    pub muscle_width: f64,
+    pub exp_kshape_passive: f64,
+}
+
+impl Muscle {
+    #[inline(always)]
+    pub fn new(p: &MuscleParams) -> Self {
+        Muscle { p: *p, muscle_width: p.muscle_width(), exp_kshape_passive: p.kshape_passive.exp() }
+    }
+}
+
 /// The fiber velocity (m/s) alone: the hot path of `derivatives`.
 #[inline(always)]
-pub fn fiber_velocity(p: &MuscleParams, activation: f64, fiber_length: f64, mtu_length: f64, mtu_speed: f64) -> f64 {
+pub fn fiber_velocity(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64, mtu_speed: f64) -> f64 {
+    let p = &m.p;
     let l0 = p.optimal_fiber_length;
     let a = activation;
     let lm = fiber_length;
     let norm_fiber_length = lm / l0;
-    let cos_alpha = cos_pennation(lm, p.muscle_width());
+    let cos_alpha = cos_pennation(lm, m.muscle_width);
     let tendon_length = mtu_length - lm * cos_alpha;
     let tendon_strain = tendon_length / p.tendon_slack_length - 1.0;
     let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain);
@@ -218,7 +238,7 @@ pub fn fiber_velocity(p: &MuscleParams, activation: f64, fiber_length: f64, mtu_
         return if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed };
     }
     let fl = active_force_length(norm_fiber_length, p.kshape_active);
-    let fpe = passive_force_length(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive);
+    let fpe = passive_force_length_with(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
     let fce = fse / cos_alpha - fpe;
     let v_norm = force_velocity_inverse(fce, a, fl, p.af, p.flen, p.damping);
     v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0)
@@ -227,7 +247,7 @@ pub fn fiber_velocity(p: &MuscleParams, activation: f64, fiber_length: f64, mtu_
 /// The state derivatives (da/dt, dlM/dt) that an integrator calls.
 #[inline(always)]
 pub fn derivatives(
-    p: &MuscleParams,
+    m: &Muscle,
     excitation: f64,
     activation: f64,
     fiber_length: f64,
@@ -235,7 +255,7 @@ pub fn derivatives(
     mtu_speed: f64,
 ) -> (f64, f64) {
     (
-        activation_rate(excitation, activation, p.activation_time_constant, p.deactivation_time_constant),
-        fiber_velocity(p, activation, fiber_length, mtu_length, mtu_speed),
+        activation_rate(excitation, activation, m.p.activation_time_constant, m.p.deactivation_time_constant),
+        fiber_velocity(m, activation, fiber_length, mtu_length, mtu_speed),
     )
 }
