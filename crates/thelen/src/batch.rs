@@ -79,6 +79,10 @@ fn bad(field: &'static str, value: f64, expected: &'static str) -> ThelenError {
     ThelenError::InvalidInput { field, value, expected }
 }
 
+fn short_mtu(mtu_length: f64) -> ThelenError {
+    bad("mtu_length", mtu_length, "at least the fiber's projection lM cos(alpha) (tendon length >= 0)")
+}
+
 /// Check one state: the domain in which the seed's equations are defined.
 #[inline(always)]
 pub fn check_state(
@@ -154,10 +158,7 @@ pub fn evaluate_many(
             let p = params.at(i);
             let o = muscle::evaluate(&p, a, lm, lmt, u.unwrap_or(f64::NAN), vmt);
             if o.tendon_length < 0.0 {
-                return Err((
-                    i,
-                    bad("mtu_length", lmt, "at least the fiber's projection lM cos(alpha) (tendon length >= 0)"),
-                ));
+                return Err((i, short_mtu(lmt)));
             }
             if !o.fiber_velocity.is_finite() {
                 return Err((i, bad("fiber_length", lm, "within the range where the active force-length is > 0")));
@@ -196,7 +197,11 @@ pub fn derivatives_many(
             let vmt = states.mtu_speed.at(i);
             check_state(a, lm, lmt, Some(u), vmt).map_err(|e| (i, e))?;
             let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
-            let (da, dl) = muscle::derivatives(&m, u, a, lm, lmt, vmt);
+            let da = muscle::activation_rate(u, a, m.p.activation_time_constant, m.p.deactivation_time_constant);
+            let (dl, tendon_length) = muscle::fiber_velocity_and_tendon_length(&m, a, lm, lmt, vmt);
+            if tendon_length < 0.0 {
+                return Err((i, short_mtu(lmt)));
+            }
             if !dl.is_finite() {
                 return Err((i, bad("fiber_length", lm, "within the range where the active force-length is > 0")));
             }

@@ -225,6 +225,18 @@ impl Muscle {
 /// The fiber velocity (m/s) alone: the hot path of `derivatives`.
 #[inline(always)]
 pub fn fiber_velocity(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64, mtu_speed: f64) -> f64 {
+    fiber_velocity_and_tendon_length(m, activation, fiber_length, mtu_length, mtu_speed).0
+}
+
+/// The fiber velocity (m/s) and the tendon length (m, for domain checks).
+#[inline(always)]
+pub fn fiber_velocity_and_tendon_length(
+    m: &Muscle,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    mtu_speed: f64,
+) -> (f64, f64) {
     let p = &m.p;
     let l0 = p.optimal_fiber_length;
     let a = activation;
@@ -235,13 +247,13 @@ pub fn fiber_velocity(m: &Muscle, activation: f64, fiber_length: f64, mtu_length
     let tendon_strain = tendon_length / p.tendon_slack_length - 1.0;
     let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain);
     if cos_alpha == 0.0 {
-        return if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed };
+        return (if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed }, tendon_length);
     }
     let fl = active_force_length(norm_fiber_length, p.kshape_active);
     let fpe = passive_force_length_with(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
     let fce = fse / cos_alpha - fpe;
     let v_norm = force_velocity_inverse(fce, a, fl, p.af, p.flen, p.damping);
-    v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0)
+    (v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0), tendon_length)
 }
 
 /// The state derivatives (da/dt, dlM/dt) that an integrator calls.
