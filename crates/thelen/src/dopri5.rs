@@ -48,6 +48,10 @@
 //! returning `Err(e)` means "the state left the valid domain" and stops the
 //! integration with [`Dopri5Error::Domain`].
 
+// NaN-safe comparisons `!(x > y)` are intended; index loops over `0..N`
+// mirror the formulas.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
 use core::fmt;
 
 /// The Dormand–Prince RK5(4)7M coefficients (Dormand & Prince 1980;
@@ -202,9 +206,9 @@ pub enum Control {
     StopAt(f64),
 }
 
-/// Why an integration stopped early. Every variant carries the time `t`
-/// at which it happened; the state at the last accepted step was handed
-/// to the step callback.
+/// Why an integration stopped early. The run-time failures carry the time
+/// `t` at which they happened; the state at the last accepted step was
+/// handed to the step callback. No failure panics or loops forever.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Dopri5Error<E> {
     /// The controller asked for `h < 16 eps |t|`: the solution is not
@@ -367,7 +371,8 @@ pub struct Dopri5<const N: usize> {
     pub rtol: f64,
     /// Absolute tolerance per component (`>= 0`).
     pub atol: [f64; N],
-    /// Largest step size allowed (default `f64::INFINITY`).
+    /// Largest step size allowed (default `f64::INFINITY`); a last step
+    /// stretched onto the segment end may exceed it by at most 1%.
     pub h_max: f64,
     /// Initial step size used when the caller passes `h_guess <= 0`;
     /// `0` (default) selects it automatically ([`Dopri5::initial_step`]).
@@ -590,8 +595,9 @@ impl<const N: usize> Dopri5<N> {
     ///   [`Control::StopAt`] ends the segment exactly at an earlier time.
     /// * The last step is shortened so that it ends at `t_end` bit for bit.
     ///   If the remainder is at most 1% more than the proposed step, the
-    ///   step is stretched to `t_end` instead (as in DOPRI5; never beyond
-    ///   `h_max`), so no microscopic last step is taken.
+    ///   step is stretched to `t_end` instead (as in DOPRI5), so no
+    ///   microscopic last step is taken; such a stretched step may exceed
+    ///   `h_max` by at most 1%.
     /// * The PI controller is restarted at each call (each segment is a
     ///   fresh start after a possible discontinuity of `f`); only `h_guess`
     ///   carries over.
@@ -660,7 +666,7 @@ impl<const N: usize> Dopri5<N> {
             n_attempts += 1;
 
             let remaining = target - t;
-            let (t1, last) = if remaining <= 1.01 * h && remaining <= self.h_max {
+            let (t1, last) = if remaining <= 1.01 * h {
                 (target, true)
             } else {
                 (t + h, false)

@@ -7,6 +7,8 @@
 //!   units of the tolerance on problems with known solutions, and bounded
 //!   work.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::convert::Infallible;
 use std::f64::consts::PI;
 use thelen::dopri5::{tableau, Control, Dopri5, Dopri5Error, SegmentEnd, Step};
