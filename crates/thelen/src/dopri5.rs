@@ -356,7 +356,9 @@ pub struct SegmentEnd<const N: usize> {
     /// Step size proposed for continuing (pass it as `h_guess` of the next
     /// segment). If the last step was shortened to hit `t` this is the
     /// larger of the controller's proposal after it and the step size the
-    /// controller had proposed before the shortening.
+    /// controller had proposed before the shortening. For an empty segment
+    /// (`t_end == t0`) it is `h_guess` if positive, else `h_init` (possibly
+    /// `0`, meaning "choose automatically").
     pub h_next: f64,
     /// `true` if the segment ended because of [`Control::StopAt`].
     pub stopped: bool,
