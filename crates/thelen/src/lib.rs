@@ -10,6 +10,7 @@
 
 pub mod batch;
 pub mod curves;
+pub mod dopri5;
 pub mod error;
 pub mod muscle;
 pub mod params;
