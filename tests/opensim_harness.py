@@ -321,6 +321,21 @@ def _is_function(x: Any) -> bool:
     return AVAILABLE and isinstance(x, osim.Function)
 
 
+def _hold_ends(t: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes with a zero-slope segment added at each end (1 s long), so linear extrapolation holds."""
+    t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.shape != y.shape or t.size < 1 or np.any(np.diff(t) <= 0):
+        raise ValueError("nodes must be 1-D, of equal length, with increasing times")
+    return np.concatenate([[t[0] - 1.0], t, [t[-1] + 1.0]]), np.concatenate([[y[0]], y, [y[-1]]])
+
+
+def _function_through(f: Any, t: Any, y: Any):
+    """``f`` with ``addPoint`` for each node."""
+    for ti, yi in zip(np.asarray(t, dtype=float), np.asarray(y, dtype=float)):
+        f.addPoint(float(ti), float(yi))
+    return f
+
+
 def length_function(spec: Any):
     """An OpenSim ``Function`` of time for the muscle-tendon length (m).
 
@@ -331,10 +346,15 @@ def length_function(spec: Any):
       ``amplitude * sin(omega * t + phase) + offset``;
     * ``("spline", t, y)``: ``opensim.SimmSpline`` through the samples
       (OpenSim's natural cubic spline; OpenSim 4.6 does not wrap a
-      ``NaturalCubicSpline`` class);
-    * ``("linear", t, y)``: ``opensim.PiecewiseLinearFunction`` (its second
-      derivative is zero, its first jumps at the nodes; the muscle only reads
-      the speed at the singular pennation);
+      ``NaturalCubicSpline`` class). Outside the samples it *extrapolates
+      linearly* (measured), so give samples covering the whole simulation;
+    * ``("linear", t, y)``: ``opensim.PiecewiseLinearFunction`` through the
+      nodes, held constant outside them. OpenSim's function itself
+      extrapolates linearly beyond its end nodes (measured); the hold is made
+      by adding a node 1 s before the first and 1 s after the last with the
+      end values (zero-slope end segments). Its second derivative is zero,
+      its first jumps at the nodes; the muscle only reads the speed at the
+      singular pennation;
     * an ``opensim.Function``: used as is.
     """
     _require()
@@ -348,12 +368,10 @@ def length_function(spec: Any):
     if kind == "sine":
         _, amp, omega, phase, offset = spec
         return osim.Sine(float(amp), float(omega), float(phase), float(offset))
-    if kind in ("spline", "linear"):
-        t, y = (np.asarray(x, dtype=float) for x in spec[1:3])
-        f = osim.SimmSpline() if kind == "spline" else osim.PiecewiseLinearFunction()
-        for ti, yi in zip(t, y):
-            f.addPoint(float(ti), float(yi))
-        return f
+    if kind == "spline":
+        return _function_through(osim.SimmSpline(), *spec[1:3])
+    if kind == "linear":
+        return _function_through(osim.PiecewiseLinearFunction(), *_hold_ends(*spec[1:3]))
     raise ValueError(f"unknown length function spec {spec!r}")
 
 
@@ -364,7 +382,8 @@ def excitation_function(spec: Any):
 
     * a number or ``("constant", u)``: ``opensim.Constant``;
     * ``("linear", t, u)``: ``opensim.PiecewiseLinearFunction`` through the
-      nodes (held constant outside them);
+      nodes, held constant outside them (padded as in :func:`length_function`;
+      without the padding OpenSim extrapolates linearly, e.g. past 1);
     * ``("steps", t, u)``: ``opensim.PiecewiseConstantFunction`` (it exists
       in 4.6). Its semantics, checked by the tests: ``u(t) = u[i]`` for
       ``t[i] <= t < t[i+1]`` (right-continuous, the left node holds),
@@ -375,6 +394,10 @@ def excitation_function(spec: Any):
       ``baseline`` on ``[.., t_on)``, ``amplitude`` on ``[t_on, t_off)``,
       ``baseline`` from ``t_off`` on;
     * an ``opensim.Function``: used as is.
+
+    OpenSim does not clamp the control to ``[min_control, max_control]`` when
+    it comes from a PrescribedController (measured: 1.00625 got through), so
+    the excitation is exactly the function's value.
     """
     _require()
     if _is_function(spec):
@@ -389,12 +412,10 @@ def excitation_function(spec: Any):
         base = float(spec[4]) if len(spec) > 4 else 0.0
         spec = ("steps", [min(0.0, t_on) - 1.0, t_on, t_off], [base, amp, base])
         kind = "steps"
-    if kind in ("linear", "steps"):
-        t, u = (np.asarray(x, dtype=float) for x in spec[1:3])
-        f = osim.PiecewiseLinearFunction() if kind == "linear" else osim.PiecewiseConstantFunction()
-        for ti, ui in zip(t, u):
-            f.addPoint(float(ti), float(ui))
-        return f
+    if kind == "linear":
+        return _function_through(osim.PiecewiseLinearFunction(), *_hold_ends(*spec[1:3]))
+    if kind == "steps":
+        return _function_through(osim.PiecewiseConstantFunction(), *spec[1:3])
     raise ValueError(f"unknown excitation function spec {spec!r}")
 
 
