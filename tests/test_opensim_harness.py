@@ -289,7 +289,10 @@ def _reference_trajectory(p, t_out, u_of_t, mtu, a0, lm0, breaks=()):
     vmt = lambda t: amp * omega * np.cos(omega * t + phase)  # noqa: E731
 
     def rhs(t, y):
-        da, dl = R.derivatives(p, u_of_t(t), y[0], y[1], lmt(t), vmt(t))
+        # DOP853's first trial steps can probe absurd states; np.where in the
+        # reference then overflows in a discarded branch: harmless, silenced
+        with np.errstate(over="ignore"):
+            da, dl = R.derivatives(p, u_of_t(t), y[0], y[1], lmt(t), vmt(t))
         return [float(da), float(dl)]
 
     edges = [0.0] + [b for b in breaks if 0 < b < t_out[-1]] + [float(t_out[-1])]
