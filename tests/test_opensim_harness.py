@@ -24,6 +24,8 @@ import sys
 import os
 
 import numpy as np
+
+import thelen
 import pytest
 
 import opensim_harness as H
@@ -158,6 +160,7 @@ def test_random_states_match_reference(muscle):
         a, lm, lmt, u, v = _random_states(rng, p, n_states)
         o = muscle.evaluate_many(a, lm, lmt, u, v)
         r = R.evaluate(p, a, lm, lmt, excitation=u, mtu_speed=v)
+        core = thelen.evaluate(thelen.MuscleParams(**p), a, lm, lmt, excitation=u, mtu_speed=v)  # the Rust core
         assert not np.any(r["cos_pennation"] == 0.0)
         fa = np.maximum(a, EPS) * r["active_force_length"]
         fce = r["contractile_force"] / p["max_isometric_force"]
@@ -181,6 +184,8 @@ def test_random_states_match_reference(muscle):
             d = np.abs(o[k] - r[k])
             plain = 1e-10 * np.abs(r[k]) + 1e-10 * scale
             tol = plain + extra.get(k, 0.0)
+            d_core = np.abs(o[k] - core[k])
+            assert (d_core <= tol).all(), f"{k}: OpenSim {o[k][d_core > tol]} vs core {core[k][d_core > tol]}"
             bad = d > tol
             assert not bad.any(), (
                 f"{k}: OpenSim {o[k][bad]} vs reference {r[k][bad]} (region fv {reg_fv[bad]}, tendon {reg_t[bad]}, "

@@ -36,7 +36,14 @@ SINGULAR_FORCE = float(np.sqrt(np.finfo(float).eps))  # seed-reading: negligible
 # differently (by an ulp) from the C library's, which the Rust core calls; the
 # inverse force-velocity's extrapolation slopes amplify an ulp of Fa a
 # million-fold, so the oracle uses the same functions as the core.
-_vexp = np.frompyfunc(math.exp, 1, 1)
+def _exp1(x: float) -> float:
+    try:
+        return math.exp(x)
+    except OverflowError:  # np.where evaluates every branch; the C library returns inf
+        return math.inf
+
+
+_vexp = np.frompyfunc(_exp1, 1, 1)
 _vsin = np.frompyfunc(math.sin, 1, 1)
 _vasin = np.frompyfunc(math.asin, 1, 1)
 
