@@ -1,0 +1,96 @@
+//! Input signals as piecewise polynomials of degree <= 3 (excitations and
+//! muscle-tendon lengths), the representation `python/thelen/signal.py`
+//! builds: linear and natural cubic interpolation, OpenSim `ControlLinear`
+//! steps, constants.
+//!
+//! Piece `k` covers `(t_k, t_k+1]` (piece 0 also covers `t_0`), the
+//! convention of OpenSim's `ControlLinear` with `use_steps` (the value of
+//! node k+1 holds on `(t_k, t_k+1]`). For continuous signals the choice of
+//! side at a knot only matters for the derivative (the left one is used).
+//! An integrator evaluates a signal on one open interval between knots at a
+//! time, with the piece fixed for the whole interval (`Signal::piece_in`).
+
+/// How a signal behaves between and at its knots.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// One value for all time (no knots, one piece).
+    Constant,
+    /// Continuous at the knots (linear or cubic interpolation).
+    Continuous,
+    /// Piecewise constant, jumping at the knots (OpenSim `use_steps`).
+    Steps,
+}
+
+/// A borrowed piecewise polynomial: `times` (K knots, or none for a
+/// constant) and `coef` (one `[c0, c1, c2, c3]` per piece, in powers of
+/// `t - t_k`).
+#[derive(Clone, Copy, Debug)]
+pub struct Signal<'a> {
+    pub kind: Kind,
+    pub times: &'a [f64],
+    pub coef: &'a [[f64; 4]],
+}
+
+impl<'a> Signal<'a> {
+    /// A constant signal (`coef` must hold the value as `[v, 0, 0, 0]`).
+    pub fn constant(coef: &'a [[f64; 4]]) -> Self {
+        Signal { kind: Kind::Constant, times: &[], coef }
+    }
+
+    /// The closed span on which the signal is defined.
+    pub fn span(&self) -> (f64, f64) {
+        if self.kind == Kind::Constant {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            (self.times[0], self.times[self.times.len() - 1])
+        }
+    }
+
+    /// The knots, where the signal (steps) or a derivative may jump.
+    pub fn knots(&self) -> &'a [f64] {
+        self.times
+    }
+
+    /// The piece holding time `t`: `(t_k, t_k+1]` is piece k; t_0 is piece 0.
+    #[inline]
+    pub fn piece_at(&self, t: f64) -> usize {
+        if self.kind == Kind::Constant {
+            return 0;
+        }
+        // first knot index with times[i] >= t, minus one
+        let i = self.times.partition_point(|&x| x < t);
+        i.saturating_sub(1).min(self.coef.len() - 1)
+    }
+
+    /// The piece used on the open interval (ta, tb) between two consecutive knots of the union.
+    #[inline]
+    pub fn piece_in(&self, ta: f64, tb: f64) -> usize {
+        self.piece_at(0.5 * (ta + tb))
+    }
+
+    /// Value of piece `k` at `t`.
+    #[inline(always)]
+    pub fn value_in(&self, k: usize, t: f64) -> f64 {
+        let c = &self.coef[k];
+        let s = if self.kind == Kind::Constant { 0.0 } else { t - self.times[k] };
+        c[0] + s * (c[1] + s * (c[2] + s * c[3]))
+    }
+
+    /// Derivative of piece `k` at `t`.
+    #[inline(always)]
+    pub fn derivative_in(&self, k: usize, t: f64) -> f64 {
+        let c = &self.coef[k];
+        let s = if self.kind == Kind::Constant { 0.0 } else { t - self.times[k] };
+        c[1] + s * (2.0 * c[2] + s * 3.0 * c[3])
+    }
+
+    /// Value at `t` (piece by `piece_at`).
+    pub fn value(&self, t: f64) -> f64 {
+        self.value_in(self.piece_at(t), t)
+    }
+
+    /// Derivative at `t` (the left one at a knot).
+    pub fn derivative(&self, t: f64) -> f64 {
+        self.derivative_in(self.piece_at(t), t)
+    }
+}
