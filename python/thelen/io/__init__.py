@@ -1,0 +1,28 @@
+"""OpenSim files: models (``.osim``), Storage tables (``.sto``/``.mot``), ControlSets.
+
+Only NumPy and the standard library are needed; OpenSim itself is not.
+
+* :func:`read_osim` -> :class:`OsimModel`: Thelen 2003 muscle parameters.
+* :func:`read_sto` -> :class:`StoTable`, :func:`write_sto`: time series.
+* :func:`read_controls` -> ``{name: Signal}``, :func:`controls_for`: excitations.
+"""
+
+from __future__ import annotations
+
+from .controls import control_name, controls_for, read_controls
+from .osim import NEW_DEFAULTS, THELEN_TAGS, OsimModel, opensim_era, read_osim
+from .sto import StoTable, read_sto, write_sto
+
+__all__ = [
+    "read_osim",
+    "OsimModel",
+    "opensim_era",
+    "THELEN_TAGS",
+    "NEW_DEFAULTS",
+    "read_sto",
+    "write_sto",
+    "StoTable",
+    "read_controls",
+    "controls_for",
+    "control_name",
+]
