@@ -1,0 +1,394 @@
+"""thelen.io.read_osim against the shared OpenSim models, fixtures and OpenSim 4.6.
+
+The expected values are read independently of the package: a regular
+expression over the file text finds each muscle's block and its properties,
+and the version rules of shared/spec/opensim-files.md are applied here.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from thelen import FileFormatError, MuscleParams, UnknownMuscleError
+from thelen.io import NEW_DEFAULTS, OsimModel, opensim_era, read_osim
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE / "data"
+BROKEN = DATA / "broken"
+# the repository is checked out next to shared/ (see shared/data/SOURCES.md)
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+needs_shared = pytest.mark.skipif(
+    not (SHARED / "models").is_dir(), reason=f"shared OpenSim data not found at {SHARED}"
+)
+
+# file -> (document Version, number of Thelen muscles), from SOURCES.md
+SHARED_MODELS = {
+    "models/arm26.osim": (40000, 6),
+    "models/gait2392_thelen2003muscle.osim": (40000, 92),
+    "models/leg6dof9musc.osim": (40000, 9),
+    "models/Tug_of_War.osim": (40000, 2),
+    "models/legacy_v20302_arm26.osim": (20302, 6),
+    "models/legacy_v20302_gait2392_simbody.osim": (20302, 92),
+    "models/legacy_v20303_arm26.osim": (20303, 6),
+    "trials/leg6dof9musc_stance_cmc_os4x/leg6dof9musc_RRA_adjusted.osim": (40000, 9),
+    "trials/gait2354_walk1_cmc_os3x/subject01_simbody_adjusted.osim": (40000, 54),
+    "trials/leg6dof9musc_stance_cmc_os2x/leg6dof9musc_adjustedMass.osim": (20302, 9),
+}
+
+# -- an independent reading of the files ---------------------------------------------
+SEED = dict(  # the seed's constants = OpenSim 2.x defaults
+    activation_time_constant=0.01, deactivation_time_constant=0.04, vmax=10.0, vmax0=5.0,
+    fmax_tendon_strain=0.033, fmax_muscle_strain=0.6, kshape_active=0.5, kshape_passive=4.0,
+    damping=0.05, af=0.3, flen=1.8,
+)
+NEW = dict(  # OpenSim 3.x/4.x Thelen2003Muscle defaults (spec table)
+    activation_time_constant=0.015, deactivation_time_constant=0.050, fmax_tendon_strain=0.04,
+    fmax_muscle_strain=0.6, kshape_active=0.45, kshape_passive=5.0, af=0.25, flen=1.4,
+)
+CORE = dict(max_isometric_force=1000.0, optimal_fiber_length=0.1, tendon_slack_length=0.2,
+            pennation_angle_at_optimal=0.0)
+XML = dict(
+    max_isometric_force="max_isometric_force", optimal_fiber_length="optimal_fiber_length",
+    tendon_slack_length="tendon_slack_length", pennation_angle_at_optimal="pennation_angle_at_optimal",
+    activation_time_constant="activation_time_constant", deactivation_time_constant="deactivation_time_constant",
+    vmax="Vmax", vmax0="Vmax0", fmax_tendon_strain="FmaxTendonStrain", fmax_muscle_strain="FmaxMuscleStrain",
+    kshape_active="KshapeActive", kshape_passive="KshapePassive", damping="damping", af="Af", flen="Flen",
+)
+PROP = re.compile(r"<([A-Za-z_]\w*)>\s*([^<]*?)\s*</\1>")
+MUSCLE = re.compile(r'<(Thelen2003Muscle(?:_Deprecated)?)\s+name="([^"]*)"\s*>(.*?)</\1>', re.S)
+
+
+def regex_read(path: Path) -> tuple[int, dict, dict]:
+    """(Version, {muscle: (tag, {prop: text})}, {tag: {prop: text}} of the <defaults> block)."""
+    text = re.sub(r"<!--.*?-->", "", path.read_text(encoding="utf-8"), flags=re.S)
+    version = int(re.search(r'<OpenSimDocument\s+Version="(\d+)"', text).group(1))
+    defaults = {}
+    for block in re.findall(r"<defaults>(.*?)</defaults>", text, re.S):
+        for tag, _name, body in MUSCLE.findall(block):
+            defaults[tag] = dict(PROP.findall(body))
+    text = re.sub(r"<defaults>.*?</defaults>", "", text, flags=re.S)
+    muscles = {name: (tag, dict(PROP.findall(body))) for tag, name, body in MUSCLE.findall(text)}
+    return version, muscles, defaults
+
+
+def expected_values(version: int, tag: str, props: dict, dprops: dict) -> tuple[dict, set]:
+    """(field -> value, fields not given by the file) by the rules of the spec."""
+    old = tag == "Thelen2003Muscle_Deprecated" or version <= 20302
+    names = dict(XML)
+    if not old:
+        names["vmax"] = "max_contraction_velocity"
+        del names["vmax0"], names["damping"]
+    fallback = {**CORE, **(SEED if old else NEW), "vmax": 10.0}
+    values, missing = {}, set()
+    for field, xml in names.items():
+        for src in (props, dprops):
+            if xml in src:
+                values[field] = float(src[xml])
+                break
+            if field == "pennation_angle_at_optimal" and old and "pennation_angle" in src:
+                values[field] = float(src["pennation_angle"])
+                break
+        else:
+            values[field] = fallback[field]
+            missing.add(field)
+    if not old:
+        values["vmax0"], values["damping"] = values["vmax"] / 2, 0.05
+        missing |= {"vmax0", "damping"}
+    return values, missing
+
+
+# -- the shared models, every muscle and every property --------------------------------
+@needs_shared
+@pytest.mark.parametrize("rel", sorted(SHARED_MODELS))
+def test_shared_model_matches_independent_reading(rel):
+    path = SHARED / rel
+    version, n = SHARED_MODELS[rel]
+    model = read_osim(path)
+    rversion, rmuscles, rdefaults = regex_read(path)
+    assert model.version == version == rversion
+    assert model.opensim_version == opensim_era(version)
+    assert len(model) == n
+    assert model.names == list(rmuscles)  # file order
+    for name, (tag, props) in rmuscles.items():
+        assert model.muscle_types[name] == tag
+        want, missing = expected_values(version, tag, props, rdefaults.get(tag, {}))
+        got = model[name].as_dict()
+        for field, value in want.items():
+            assert got[field] == value, (rel, name, field)
+        assert set(model.assumed[name]) == missing, (rel, name)
+        for field in missing:
+            assert model.assumed[name][field] == want[field]
+
+
+@needs_shared
+def test_opensim_version_of_each_shared_model():
+    eras = {rel: read_osim(SHARED / rel).opensim_version for rel in SHARED_MODELS}
+    assert eras["models/legacy_v20302_arm26.osim"] == "2.x"
+    assert eras["models/legacy_v20303_arm26.osim"] == "3.x"  # 3.x-era format, see SOURCES.md
+    assert eras["models/arm26.osim"] == "4.x"
+    assert eras["trials/leg6dof9musc_stance_cmc_os2x/leg6dof9musc_adjustedMass.osim"] == "2.x"
+
+
+def test_opensim_era_boundaries():
+    assert [opensim_era(v) for v in (20301, 20302, 20303, 30000, 39999, 40000, 40600)] == [
+        "2.x", "2.x", "3.x", "3.x", "3.x", "4.x", "4.x",
+    ]
+
+
+@needs_shared
+def test_known_values_arm26_and_2x_soleus():
+    tri = read_osim(SHARED / "models/arm26.osim")["TRIlong"]
+    assert (tri.max_isometric_force, tri.optimal_fiber_length, tri.tendon_slack_length) == (798.52, 0.134, 0.143)
+    assert tri.pennation_angle_at_optimal == 0.20943951
+    # 4.x file: the file's own Thelen-specific values (the shipped 2.x-like ones), vmax0/damping assumed
+    assert (tri.activation_time_constant, tri.fmax_tendon_strain, tri.kshape_active, tri.flen) == (0.01, 0.033, 0.5, 1.8)
+    sol = read_osim(SHARED / "trials/leg6dof9musc_stance_cmc_os2x/leg6dof9musc_adjustedMass.osim")["soleus_r"]
+    assert (sol.max_isometric_force, sol.optimal_fiber_length, sol.tendon_slack_length) == (5137.0, 0.092647, 0.25477925)
+    assert (sol.vmax, sol.vmax0, sol.damping, sol.af, sol.flen) == (10.0, 5.0, 0.05, 0.3, 1.8)
+
+
+@needs_shared
+def test_legacy_gait2392_defaults_block():
+    """legacy_v20302_gait2392_simbody.osim has a <defaults><Thelen2003Muscle name="default">.
+
+    Properties a muscle omits come from that block. (In this file every muscle in
+    fact writes all its properties, so nothing is inherited; the omitting case is
+    exercised by the defaults_block_v20302.osim fixture below.)"""
+    path = SHARED / "models/legacy_v20302_gait2392_simbody.osim"
+    model = read_osim(path)
+    _, rmuscles, rdefaults = regex_read(path)
+    block = rdefaults["Thelen2003Muscle"]
+    assert float(block["Vmax"]) == 10.0 and float(block["max_isometric_force"]) == 546.0
+    for name, (_tag, props) in rmuscles.items():
+        for field, xml in XML.items():
+            src = props if xml in props else block
+            assert model[name].as_dict()[field] == float(src[xml]), (name, field)
+        assert model.inherited[name] == {f: float(block[x]) for f, x in XML.items() if x not in props}
+        assert model.assumed[name] == {}
+    assert model.skipped == []
+
+
+@needs_shared
+def test_4x_models_record_unused_and_assumed():
+    model = read_osim(SHARED / "models/leg6dof9musc.osim")
+    for name in model:
+        assert model.assumed[name] == {"vmax0": 5.0, "damping": 0.05}
+        assert model.unused[name] == {"appliesForce": "true", "min_control": "0.01", "optimal_force": "1"}
+
+
+@needs_shared
+def test_2x_model_lists_max_contraction_velocity_as_unused():
+    model = read_osim(SHARED / "models/legacy_v20302_arm26.osim")
+    for name in model:
+        assert model.unused[name]["max_contraction_velocity"] == "10.00000000"
+        assert set(model.unused[name]) == {"isDisabled", "min_control", "max_control", "optimal_force",
+                                           "max_contraction_velocity"}
+        assert model.assumed[name] == {}
+
+
+# -- fixtures (run without shared/) ------------------------------------------------------
+def test_tug_of_war_omitted_props_take_4x_defaults():
+    model = read_osim(DATA / "Tug_of_War.osim")
+    assert (model.name, model.version, model.opensim_version) == ("Tug_of_War", 40000, "4.x")
+    assert model.names == ["muscle1", "muscle2"]
+    want = {**NEW, "vmax": 10.0, "vmax0": 5.0, "damping": 0.05}
+    for name in model:
+        p = model[name]
+        assert model.assumed[name] == {k: want[k] for k in p.as_dict() if k in want}
+        for field, value in want.items():
+            assert getattr(p, field) == value
+        assert p.optimal_fiber_length == 0.1 and p.tendon_slack_length == 0.2
+        assert model.unused[name]["default_fiber_length"] == "0.25"
+        assert {"appliesForce", "ignore_tendon_compliance", "ignore_activation_dynamics",
+                "default_activation"} <= set(model.unused[name])
+    assert model.unused["muscle1"]["default_activation"] == "1"
+
+
+def test_new_defaults_constant_matches_spec_table():
+    assert NEW_DEFAULTS == {**CORE, **NEW, "vmax": 10.0}
+
+
+def test_defaults_block_fixture():
+    model = read_osim(DATA / "defaults_block_v20302.osim")
+    assert model.names == ["full", "omits_vmax", "old_pennation_name"]
+    assert model.inherited["full"] == {} and model.assumed["full"] == {}
+    assert model["full"].max_isometric_force == 798.52
+
+    p = model["omits_vmax"]
+    assert (p.vmax, p.vmax0, p.damping, p.flen, p.activation_time_constant) == (12.0, 6.0, 0.07, 1.7, 0.011)
+    assert p.max_isometric_force == 624.3  # its own value wins over the block's 546
+    assert model.inherited["omits_vmax"] == {
+        "activation_time_constant": 0.011, "vmax": 12.0, "vmax0": 6.0, "damping": 0.07, "flen": 1.7,
+    }
+    # neither muscle nor block: the 2.x (seed) defaults
+    assert model.assumed["omits_vmax"] == {
+        "deactivation_time_constant": 0.04, "fmax_muscle_strain": 0.6, "kshape_active": 0.5,
+        "kshape_passive": 4.0, "af": 0.3,
+    }
+    assert model.unused["omits_vmax"] == {"isDisabled": "false", "max_contraction_velocity": "10.00000000"}
+
+    q = model["old_pennation_name"]
+    assert q.pennation_angle_at_optimal == 0.1  # 2.x name 'pennation_angle'
+    assert q.max_isometric_force == 546.0 and q.optimal_fiber_length == 0.09
+    assert "pennation_angle" not in model.unused["old_pennation_name"]
+    assert model.skipped == [("r_shoulder_reserve", "CoordinateActuator"), ("schutte", "Schutte1993Muscle")]
+
+
+def test_mixed_4x_fixture_deprecated_nested_and_skipped():
+    model = read_osim(DATA / "mixed_v40600.osim")
+    assert model.version == 40600 and model.opensim_version == "4.x"
+    assert model.names == ["core_only", "four_x_extras", "deprecated", "nested"]
+    assert model.muscle_types == {"core_only": "Thelen2003Muscle", "four_x_extras": "Thelen2003Muscle",
+                                  "deprecated": "Thelen2003Muscle_Deprecated", "nested": "Thelen2003Muscle"}
+    assert model.skipped == [("millard", "Millard2012EquilibriumMuscle"), ("reserve", "CoordinateActuator")]
+
+    core = model["core_only"]
+    assert core.max_isometric_force == 1200.5  # padded text
+    assert model.assumed["core_only"] == {**{k: NEW[k] for k in NEW}, "vmax": 10.0, "vmax0": 5.0, "damping": 0.05}
+
+    x = model["four_x_extras"]
+    assert (x.vmax, x.vmax0, x.damping) == (8.0, 4.0, 0.05)  # max_contraction_velocity; Vmax/damping ignored
+    assert (x.fmax_tendon_strain, x.af, x.flen, x.kshape_active) == (0.033, 0.3, 1.8, 0.45)
+    assert model.assumed["four_x_extras"] == {
+        "pennation_angle_at_optimal": 0.0, "vmax0": 4.0, "fmax_muscle_strain": 0.6, "kshape_active": 0.45,
+        "kshape_passive": 5.0, "damping": 0.05,
+    }
+    assert model.unused["four_x_extras"] == {
+        "ignore_tendon_compliance": "false", "default_activation": "0.05", "default_fiber_length": "0.1",
+        "fv_linear_extrap_threshold": "0.95", "maximum_pennation_angle": "1.4706289056333368",
+        "minimum_activation": "0.01", "Vmax": "11", "damping": "0.1",
+    }
+
+    d = model["deprecated"]  # _Deprecated in a 4.x file: the seed's defaults, Vmax0 from the file
+    assert d.as_dict() == {**MuscleParams().as_dict(), "max_isometric_force": 500.0,
+                           "optimal_fiber_length": 0.08, "tendon_slack_length": 0.3, "vmax0": 4.0}
+    assert model.unused["deprecated"] == {"max_contraction_velocity": "10"}
+    assert "vmax0" not in model.assumed["deprecated"] and model.assumed["deprecated"]["damping"] == 0.05
+
+    assert model["nested"].max_isometric_force == 300.0
+
+
+# -- the OsimModel API -----------------------------------------------------------------------
+def test_params_stacks_in_the_given_order():
+    model = read_osim(DATA / "legacy_v20302_arm26.osim")
+    allp = model.params()
+    assert allp.shape == (6,)
+    assert list(allp.max_isometric_force) == [model[n].max_isometric_force for n in model.names]
+    two = model.params(["BRA", "TRIlong"])
+    assert two.shape == (2,)
+    assert two[0] == model["BRA"] and two[1] == model["TRIlong"]
+    assert model.params("BRA").shape == (1,)
+    assert "TRIlong" in model and "nope" not in model
+    assert model.names == ["TRIlong", "TRIlat", "TRImed", "BIClong", "BICshort", "BRA"]
+    assert isinstance(model, OsimModel)
+    r = repr(model)
+    assert "arm26" in r and "20302" in r and "2.x" in r and "6 muscles" in r and "TRIlong" in r
+
+
+def test_unknown_muscle_names_close_matches():
+    model = read_osim(DATA / "legacy_v20302_arm26.osim")
+    with pytest.raises(UnknownMuscleError) as ei:
+        model.params(["TRIlong", "TRIlnog"])
+    msg = str(ei.value)
+    assert "'TRIlnog'" in msg and "did you mean 'TRIlong'" in msg and "BRA" in msg
+    with pytest.raises(KeyError):  # UnknownMuscleError is a KeyError
+        model["soleus_r"]
+
+
+def test_unknown_muscle_that_is_skipped_says_its_type():
+    model = read_osim(DATA / "defaults_block_v20302.osim")
+    with pytest.raises(UnknownMuscleError, match="Schutte1993Muscle"):
+        model["schutte"]
+
+
+def test_model_without_thelen_muscles(tmp_path):
+    path = tmp_path / "reserves_only.osim"
+    path.write_text(
+        '<OpenSimDocument Version="40000"><Model name="r"><ForceSet name="forceset"><objects>'
+        '<CoordinateActuator name="tau"><coordinate>q</coordinate></CoordinateActuator>'
+        "</objects><groups /></ForceSet></Model></OpenSimDocument>"
+    )
+    model = read_osim(path)
+    assert len(model) == 0 and model.skipped == [("tau", "CoordinateActuator")]
+    with pytest.raises(FileFormatError, match="no Thelen2003Muscle"):
+        model.params()
+    with pytest.raises(UnknownMuscleError, match="CoordinateActuator"):
+        model["tau"]
+
+
+# -- errors --------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "name, problem",
+    [
+        ("truncated.osim", "malformed XML"),
+        ("no_forceset.osim", "no <ForceSet>"),
+        ("not_opensim.osim", "expected <OpenSimDocument>"),
+        ("negative_optimal_fiber_length.osim", "<optimal_fiber_length> = '-0.05' is invalid"),
+        ("nonnumeric_property.osim", "<tendon_slack_length>: value 'abc' is not a number"),
+        ("flen_below_one.osim", "MuscleParams.flen must be > 1"),
+        ("duplicate_muscle.osim", "two muscles are named 'twice'"),
+    ],
+)
+def test_broken_models(name, problem):
+    path = BROKEN / name
+    with pytest.raises(FileFormatError) as ei:
+        read_osim(path)
+    msg = str(ei.value)
+    assert str(path) in msg and problem in msg
+    if "bad_muscle" in path.read_text():
+        assert "muscle 'bad_muscle'" in msg
+
+
+def test_missing_file_and_directory(tmp_path):
+    with pytest.raises(FileFormatError, match="no such file") as ei:
+        read_osim(tmp_path / "absent.osim")
+    assert "absent.osim" in str(ei.value)
+    with pytest.raises(FileFormatError, match="is a directory"):
+        read_osim(tmp_path)
+
+
+def test_invalid_value_in_defaults_block_names_the_block(tmp_path):
+    text = (DATA / "defaults_block_v20302.osim").read_text().replace(
+        "<Vmax>      12.00000000 </Vmax>", "<Vmax> -1 </Vmax>"
+    )
+    path = tmp_path / "bad_defaults.osim"
+    path.write_text(text)
+    with pytest.raises(FileFormatError) as ei:
+        read_osim(path)
+    assert "<defaults>" in str(ei.value) and "omits_vmax" in str(ei.value) and "<Vmax>" in str(ei.value)
+
+
+# -- OpenSim 4.6 itself -------------------------------------------------------------------------
+OPENSIM_CHECKED = ["models/arm26.osim", "models/Tug_of_War.osim", "models/legacy_v20303_arm26.osim",
+                   "models/leg6dof9musc.osim"]
+
+
+@needs_shared
+@pytest.mark.parametrize("rel", OPENSIM_CHECKED)
+def test_values_agree_with_opensim(rel):
+    """For 3.x/4.x files, OpenSim 4.6's own Thelen2003Muscle has the values we read."""
+    osim = pytest.importorskip("opensim", reason="OpenSim Python bindings (pip install opensim) not installed")
+    model = read_osim(SHARED / rel)
+    om = osim.Model(str(SHARED / rel))
+    muscles = om.getMuscles()
+    assert muscles.getSize() == len(model)
+    fields = dict(XML, vmax="max_contraction_velocity")
+    del fields["vmax0"], fields["damping"]
+    for i in range(muscles.getSize()):
+        m = osim.Thelen2003Muscle.safeDownCast(muscles.get(i))
+        p = model[m.getName()]
+        for field, xml in fields.items():
+            assert getattr(p, field) == getattr(m, f"get_{xml}")(), (rel, m.getName(), field)
+
+
+def test_degrees_sanity():
+    # the 2.x arm26 pennation of TRIlong is 12 degrees in radians
+    model = read_osim(DATA / "legacy_v20302_arm26.osim")
+    assert math.isclose(math.degrees(model["TRIlong"].pennation_angle_at_optimal), 12.0, rel_tol=1e-7)
+    assert np.all(model.params().pennation_angle_at_optimal < math.pi / 2)
