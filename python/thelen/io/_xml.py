@@ -29,8 +29,7 @@ def parse_document(path: str | os.PathLike, expect: str) -> tuple[Path, int, ET.
     except OSError as exc:
         raise FileFormatError(f"{p}: cannot read the file ({exc.strerror or exc})") from exc
     except ET.ParseError as exc:
-        line, col = exc.position
-        raise FileFormatError(f"{p}: malformed XML at line {line}, column {col + 1}: {exc}") from exc
+        raise FileFormatError(f"{p}: malformed XML ({exc})") from exc
     root = tree.getroot()
     if root.tag != "OpenSimDocument":
         raise FileFormatError(f"{p}: the root element is <{root.tag}>, expected <OpenSimDocument> (not an OpenSim file)")

@@ -68,8 +68,8 @@ def _control_linear(where: str, el: ET.Element, default: ET.Element | None) -> S
     if (d <= 0).any():
         k = int(np.argmax(d <= 0))
         raise FileFormatError(
-            f"{where}: node times must be strictly increasing, but node {k + 1} has t={t[k + 1]!r} "
-            f"after node {k} at t={t[k]!r}"
+            f"{where}: node times must be strictly increasing, but node {k + 1} has t={float(t[k + 1])!r} "
+            f"after node {k} at t={float(t[k])!r}"
         )
     return Signal.steps(t, v) if use_steps else Signal.linear(t, v)
 

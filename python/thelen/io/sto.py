@@ -291,13 +291,13 @@ def read_sto(path: str | os.PathLike) -> StoTable:
     bad = ~np.isfinite(time)
     if bad.any():
         k = int(np.argmax(bad))
-        raise FileFormatError(f"{p}: line {row_lines[k]}: time {time[k]!r} is not finite")
+        raise FileFormatError(f"{p}: line {row_lines[k]}: time {float(time[k])!r} is not finite")
     steps = np.diff(time)
     if (steps <= 0).any():
         k = int(np.argmax(steps <= 0))
         raise FileFormatError(
-            f"{p}: line {row_lines[k + 1]}: time {time[k + 1]!r} does not increase "
-            f"(previous row, line {row_lines[k]}, has time {time[k]!r}); times must be strictly increasing"
+            f"{p}: line {row_lines[k + 1]}: time {float(time[k + 1])!r} does not increase "
+            f"(previous row, line {row_lines[k]}, has time {float(time[k])!r}); times must be strictly increasing"
         )
     if (kv := _meta_get(metadata, _ROWS_KEYS)) is not None and kv[1].strip() != str(len(rows)):
         raise FileFormatError(f"{p}: line {meta_line[kv[0]]}: {kv[0]}={kv[1]} but the file has {len(rows)} data rows")
@@ -395,10 +395,10 @@ def write_sto(
         raise ValueError("write_sto: time values must be finite")
     if (np.diff(t) <= 0).any():
         k = int(np.argmax(np.diff(t) <= 0))
-        raise ValueError(f"write_sto: time must be strictly increasing, but time[{k + 1}]={t[k + 1]!r} <= {t[k]!r}")
+        raise ValueError(f"write_sto: time must be strictly increasing, but time[{k + 1}]={float(t[k + 1])!r} <= {float(t[k])!r}")
     if not np.isfinite(table.data).all():
         i, j = (int(x) for x in np.argwhere(~np.isfinite(table.data))[0])
-        raise ValueError(f"write_sto: non-finite value in column {table.labels[j]!r} at time {t[i]!r}")
+        raise ValueError(f"write_sto: non-finite value in column {table.labels[j]!r} at time {float(t[i])!r}")
 
     header = [
         name,
