@@ -64,6 +64,15 @@ PROP = re.compile(r"<([A-Za-z_]\w*)>\s*([^<]*?)\s*</\1>")
 MUSCLE = re.compile(r'<(Thelen2003Muscle(?:_Deprecated)?)\s+name="([^"]*)"\s*>(.*?)</\1>', re.S)
 
 
+def _import_opensim():
+    """OpenSim's Python bindings, or skip the test (absent, or failing to import)."""
+    try:
+        import opensim
+    except ImportError as exc:
+        pytest.skip(f"OpenSim Python bindings (pip install opensim) not available: {exc}")
+    return opensim
+
+
 def regex_read(path: Path) -> tuple[int, dict, dict]:
     """(Version, {muscle: (tag, {prop: text})}, {tag: {prop: text}} of the <defaults> block)."""
     text = re.sub(r"<!--.*?-->", "", path.read_text(encoding="utf-8"), flags=re.S)
@@ -373,7 +382,7 @@ OPENSIM_CHECKED = ["models/arm26.osim", "models/Tug_of_War.osim", "models/legacy
 @pytest.mark.parametrize("rel", OPENSIM_CHECKED)
 def test_values_agree_with_opensim(rel):
     """For 3.x/4.x files, OpenSim 4.6's own Thelen2003Muscle has the values we read."""
-    osim = pytest.importorskip("opensim", reason="OpenSim Python bindings (pip install opensim) not installed")
+    osim = _import_opensim()
     model = read_osim(SHARED / rel)
     om = osim.Model(str(SHARED / rel))
     muscles = om.getMuscles()

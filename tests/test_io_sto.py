@@ -25,6 +25,15 @@ MUSCLES9 = ["bifemlh_r", "bifemsh_r", "glut_max2_r", "psoas_r", "rect_fem_r", "v
             "soleus_r", "tib_ant_r"]
 
 
+def _import_opensim():
+    """OpenSim's Python bindings, or skip the test (absent, or failing to import)."""
+    try:
+        import opensim
+    except ImportError as exc:
+        pytest.skip(f"OpenSim Python bindings (pip install opensim) not available: {exc}")
+    return opensim
+
+
 def independent_read(path: Path):
     """Header dict, labels and data of a Storage file, by a different route (np.loadtxt)."""
     text = path.read_bytes().decode("utf-8").replace("\r\n", "\n")
@@ -251,7 +260,7 @@ def test_write_into_missing_directory_fails_cleanly(tmp_path):
 
 # -- OpenSim 4.6 reads what we write, and reads the shared files as we do ------------------------------
 def _opensim():
-    return pytest.importorskip("opensim", reason="OpenSim Python bindings (pip install opensim) not installed")
+    return _import_opensim()
 
 
 def _storage_columns(osim, path, labels):
