@@ -40,6 +40,7 @@ def _import_opensim():
         import opensim
     except ImportError as exc:
         pytest.skip(f"OpenSim Python bindings (pip install opensim) not available: {exc}")
+    opensim.Logger.removeFileSink()  # no opensim.log in the working directory
     return opensim
 
 
