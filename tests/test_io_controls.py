@@ -183,11 +183,6 @@ def test_values_agree_with_opensim(name):
         assert np.array_equal(ours, theirs)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="thelen.Signal.steps returns node 1's value at t_0; its docstring and OpenSim's "
-    "ControlLinear give node 0's value there (a bug in python/thelen/signal.py, outside io)",
-)
 def test_step_value_at_first_node():
     path = TRIAL / "leg6dof9musc_added_mass_controls.xml"
     sig = read_controls(path)["bifemlh_r.excitation"]

@@ -198,6 +198,8 @@ class Signal:
             out = c[..., 1] + s * (2.0 * c[..., 2] + s * 3.0 * c[..., 3])
         else:
             out = c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
+            if self.kind == "steps":  # node 0's value holds at t_0 itself
+                out = np.where(t == self.times[0], np.atleast_2d(self.values)[:, :1].reshape((-1,) + (1,) * t.ndim), out)
         if self.n_muscles is None:
             return out[0]
         return out  # (N, *t.shape)
@@ -212,9 +214,9 @@ class Signal:
 
     def __repr__(self) -> str:
         if self.kind == "constant":
-            return f"Signal.constant({self.values!r})"
+            return f"Signal.constant({self.values.tolist()!r})"
         shape = self.values.shape
-        return f"Signal.{self.kind}(times=[{self.times[0]!r} .. {self.times[-1]!r}], values shape {shape})"
+        return f"Signal.{self.kind}(times=[{float(self.times[0])!r} .. {float(self.times[-1])!r}], values shape {shape})"
 
 
 def as_signal(x: Any, t: np.ndarray | None = None, name: str = "signal", kind: str = "linear") -> Signal:
