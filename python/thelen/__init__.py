@@ -13,6 +13,7 @@ from .params import DEFAULTS, FIELDS, MuscleParams
 from .signal import Signal
 from . import curves, reference
 from .model import OUTPUTS, Evaluation, derivatives, evaluate
+from .simulation import SIM_OUTPUTS, SimulationResult, equilibrium_fiber_length, simulate
 
 __all__ = [
     "MuscleParams",
@@ -23,6 +24,10 @@ __all__ = [
     "derivatives",
     "Evaluation",
     "OUTPUTS",
+    "simulate",
+    "SimulationResult",
+    "SIM_OUTPUTS",
+    "equilibrium_fiber_length",
     "curves",
     "reference",
     "ThelenError",

@@ -227,5 +227,152 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tendon_force_length, m)?)?;
     m.add_function(wrap_pyfunction!(force_velocity, m)?)?;
     m.add_function(wrap_pyfunction!(force_velocity_inverse, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
+    m.add("SIM_OUTPUTS", batch::SIM_OUTPUTS.to_vec())?;
     Ok(())
+}
+
+/// A signal from Python: (kind, times, coef (rows * pieces * 4, flat), rows, initial (rows)).
+/// kind: 0 constant, 1 continuous, 2 steps.
+type PySignal<'py> = (u8, Arr<'py>, Arr<'py>, usize, Arr<'py>);
+
+struct SignalData<'a> {
+    kind: thelen::signal::Kind,
+    times: &'a [f64],
+    coef: &'a [[f64; 4]],
+    rows: usize,
+    initial: &'a [f64],
+}
+
+fn signal_data<'a>(s: &'a PySignal<'_>, name: &str) -> PyResult<SignalData<'a>> {
+    use thelen::signal::Kind;
+    let kind = match s.0 {
+        0 => Kind::Constant,
+        1 => Kind::Continuous,
+        2 => Kind::Steps,
+        k => return Err(PyValueError::new_err(format!("{name}: unknown signal kind {k}"))),
+    };
+    let times = slice(&s.1, name)?;
+    let flat = slice(&s.2, name)?;
+    let rows = s.3;
+    let initial = slice(&s.4, name)?;
+    if flat.len() % 4 != 0 || rows == 0 || initial.len() != rows {
+        return Err(PyValueError::new_err(format!("{name}: malformed signal arrays")));
+    }
+    // SAFETY: [f64; 4] has the layout of 4 consecutive f64.
+    let coef: &[[f64; 4]] = unsafe { std::slice::from_raw_parts(flat.as_ptr() as *const [f64; 4], flat.len() / 4) };
+    let pieces = coef.len() / rows;
+    let expect = if kind == Kind::Constant { 1 } else { times.len().saturating_sub(1) };
+    if pieces * rows != coef.len() || pieces != expect || (kind != Kind::Constant && times.len() < 2) {
+        return Err(PyValueError::new_err(format!("{name}: {pieces} pieces per row for {} knots", times.len())));
+    }
+    Ok(SignalData { kind, times, coef, rows, initial })
+}
+
+impl<'a> SignalData<'a> {
+    fn row(&self, i: usize) -> thelen::signal::Signal<'a> {
+        let r = if self.rows == 1 { 0 } else { i };
+        let pieces = self.coef.len() / self.rows;
+        thelen::signal::Signal {
+            kind: self.kind,
+            times: self.times,
+            coef: &self.coef[r * pieces..(r + 1) * pieces],
+            initial: self.initial[r],
+        }
+    }
+}
+
+#[pyfunction]
+#[pyo3(signature = (params, n, t_out, excitation, mtu_length, initial_activation, initial_fiber_length, rtol, atol_activation, atol_fiber_length, h_max, max_steps, events, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn simulate<'py>(
+    py: Python<'py>,
+    params: Vec<Arr<'py>>,
+    n: usize,
+    t_out: Arr<'py>,
+    excitation: PySignal<'py>,
+    mtu_length: PySignal<'py>,
+    initial_activation: Arr<'py>,
+    initial_fiber_length: Arr<'py>,
+    rtol: f64,
+    atol_activation: f64,
+    atol_fiber_length: Arr<'py>,
+    h_max: f64,
+    max_steps: u64,
+    events: bool,
+    threads: Option<usize>,
+) -> PyResult<(Vec<Bound<'py, PyArray1<f64>>>, Vec<[u64; 5]>, Vec<Option<(String, f64)>>)> {
+    let pc = param_columns(&params, n)?;
+    let t = slice(&t_out, "t")?;
+    let exc = signal_data(&excitation, "excitation")?;
+    let mtu = signal_data(&mtu_length, "mtu_length")?;
+    for (s, name) in [(&exc, "excitation"), (&mtu, "mtu_length")] {
+        if s.rows != 1 && s.rows != n {
+            return Err(PyValueError::new_err(format!("{name}: {} rows for {n} muscles", s.rows)));
+        }
+    }
+    let a0 = column(&initial_activation, "initial_activation", n)?;
+    let l0 = column(&initial_fiber_length, "initial_fiber_length", n)?;
+    let atol_l = column(&atol_fiber_length, "atol", n)?;
+    let jobs: Vec<batch::Job> = (0..n)
+        .map(|i| batch::Job {
+            params: pc.at(i),
+            inputs: thelen::simulate::Inputs { excitation: exc.row(i), mtu_length: mtu.row(i) },
+            initial: [a0.at(i), l0.at(i)],
+            options: thelen::simulate::Options {
+                rtol,
+                atol: [atol_activation, atol_l.at(i)],
+                h_max,
+                max_steps,
+                events,
+            },
+        })
+        .collect();
+    let nt = t.len();
+    let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..batch::SIM_OUTPUTS.len()).map(|_| zeros(py, n * nt)).collect();
+    let mut views: Vec<_> = outs.iter().map(|o| o.readwrite()).collect();
+    let mut slices: Vec<&mut [f64]> = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array")).collect();
+    let mut arr: [&mut [f64]; 22] = std::array::from_fn(|_| &mut [][..]);
+    for (k, s) in slices.drain(..).enumerate() {
+        arr[k] = s;
+    }
+    let results = py.detach(|| with_threads(threads, || batch::simulate_many(&jobs, t, &mut arr)))?;
+    drop(views);
+    let stats = results
+        .iter()
+        .map(|(s, _)| [s.n_accepted, s.n_rejected, s.n_fev, s.n_events, s.n_segments])
+        .collect();
+    let status = results
+        .into_iter()
+        .map(|(_, r)| match r {
+            Ok(()) => None,
+            Err(ThelenError::Integration { t, reason }) => Some((reason, t)),
+            Err(e) => Some((e.to_string(), f64::NAN)),
+        })
+        .collect();
+    Ok((outs, stats, status))
+}
+
+#[pyfunction]
+#[pyo3(signature = (params, activation, mtu_length, n, threads=None))]
+fn equilibrium<'py>(
+    py: Python<'py>,
+    params: Vec<Arr<'py>>,
+    activation: Arr<'py>,
+    mtu_length: Arr<'py>,
+    n: usize,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let pc = param_columns(&params, n)?;
+    let a = column(&activation, "activation", n)?;
+    let lmt = column(&mtu_length, "mtu_length", n)?;
+    let out = zeros(py, n);
+    {
+        let mut v = out.readwrite();
+        let s = v.as_slice_mut().expect("fresh array");
+        let res = py.detach(|| with_threads(threads, || batch::equilibrium_many(&pc, a, lmt, s)))?;
+        res.map_err(|(i, e)| state_error(i, e))?;
+    }
+    Ok(out)
 }

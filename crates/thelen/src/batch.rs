@@ -10,6 +10,7 @@ use rayon::prelude::*;
 use crate::error::ThelenError;
 use crate::muscle::{self, OUTPUTS};
 use crate::params::MuscleParams;
+use crate::simulate;
 
 /// Entries per parallel task.
 pub const CHUNK: usize = 2048;
@@ -210,6 +211,144 @@ pub fn derivatives_many(
                 *pa.0.add(i) = da;
                 *pv.0.add(i) = dl;
             }
+        }
+        Ok(())
+    })
+}
+
+/// One muscle of a batch simulation: its parameters, inputs and initial
+/// state (NaN activation: the excitation at the start; NaN fiber length:
+/// the isometric equilibrium at the start).
+#[derive(Clone, Copy, Debug)]
+pub struct Job<'a> {
+    pub params: MuscleParams,
+    pub inputs: simulate::Inputs<'a>,
+    pub initial: [f64; 2],
+    pub options: simulate::Options,
+}
+
+/// The quantities a batch simulation writes, per muscle and output time:
+/// the states, the inputs, then every `OUTPUTS` quantity.
+pub const SIM_OUTPUTS: [&str; 22] = [
+    "activation",
+    "fiber_length",
+    "excitation",
+    "mtu_length",
+    "mtu_speed",
+    "norm_fiber_length",
+    "pennation_angle",
+    "cos_pennation",
+    "tendon_length",
+    "tendon_strain",
+    "norm_tendon_force",
+    "tendon_force",
+    "active_force_length",
+    "passive_force_length",
+    "active_fiber_force",
+    "passive_fiber_force",
+    "contractile_force",
+    "force_velocity",
+    "max_contraction_velocity",
+    "norm_fiber_velocity",
+    "fiber_velocity",
+    "activation_rate",
+];
+
+/// The start state of a job: the given one, or activation = excitation at
+/// the start and the equilibrium fiber length.
+pub fn initial_state(job: &Job, t0: f64) -> Result<[f64; 2], ThelenError> {
+    let a = if job.initial[0].is_nan() { job.inputs.excitation.value(t0) } else { job.initial[0] };
+    let lm = if job.initial[1].is_nan() {
+        let m = muscle::Muscle::new(&job.params);
+        crate::equilibrium::equilibrium_fiber_length(&m, a, job.inputs.mtu_length.value(t0))?
+    } else {
+        job.initial[1]
+    };
+    Ok([a, lm])
+}
+
+/// Simulate every job over `t_out` (each its own adaptive solve, in
+/// parallel), writing `out[q][i * T + j]` for quantity `SIM_OUTPUTS[q]`,
+/// muscle `i`, time `j`. Returns each muscle's stats and status.
+///
+/// Each muscle's numbers depend only on its own job: the result is the same
+/// bit for bit whatever the number of threads.
+pub fn simulate_many(
+    jobs: &[Job],
+    t_out: &[f64],
+    out: &mut [&mut [f64]; 22],
+) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
+    let nt = t_out.len();
+    assert!(out.iter().all(|o| o.len() == jobs.len() * nt));
+    let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
+    jobs.par_iter()
+        .enumerate()
+        .map(|(i, job)| {
+            let ptrs = &ptrs;
+            let write = |q: usize, j: usize, v: f64| {
+                // SAFETY: row i belongs to this task only.
+                unsafe { *ptrs[q].0.add(i * nt + j) = v };
+            };
+            let sol = match initial_state(job, t_out[0]) {
+                Ok(y0) => simulate::simulate(&job.params, &job.inputs, t_out, y0, &job.options),
+                Err(e) => simulate::Solution {
+                    activation: vec![f64::NAN; nt],
+                    fiber_length: vec![f64::NAN; nt],
+                    stats: simulate::Stats::default(),
+                    status: Err(e),
+                },
+            };
+            let exc = &job.inputs.excitation;
+            let mtu = &job.inputs.mtu_length;
+            for j in 0..nt {
+                let t = t_out[j];
+                let (a, lm) = (sol.activation[j], sol.fiber_length[j]);
+                let (u, lmt, vmt) = (exc.value(t), mtu.value(t), mtu.derivative(t));
+                write(0, j, a);
+                write(1, j, lm);
+                write(2, j, u);
+                write(3, j, lmt);
+                write(4, j, vmt);
+                let vals = if a.is_nan() || lm.is_nan() {
+                    [f64::NAN; 17]
+                } else {
+                    let mut o = muscle::evaluate(&job.params, a, lm, lmt, u, vmt);
+                    if o.cos_pennation == 0.0 && o.fiber_velocity < 0.0 {
+                        // as integrated: the fiber never shortens below the muscle width
+                        o.fiber_velocity = 0.0;
+                        o.norm_fiber_velocity = 0.0;
+                    }
+                    o.to_array()
+                };
+                for (k, v) in vals.iter().enumerate() {
+                    write(5 + k, j, *v);
+                }
+            }
+            (sol.stats, sol.status)
+        })
+        .collect()
+}
+
+/// The isometric fiber length of `n` (activation, muscle-tendon length)
+/// pairs into `out`; the first failure (by index) is returned.
+pub fn equilibrium_many(
+    params: &ParamColumns,
+    activation: Column,
+    mtu_length: Column,
+    out: &mut [f64],
+) -> Result<(), (usize, ThelenError)> {
+    let n = out.len();
+    let po = Out(out.as_mut_ptr());
+    let uniform = params.is_uniform();
+    let m0 = muscle::Muscle::new(&params.at(0));
+    run_chunks(n, |start, end| {
+        let po = po;
+        for i in start..end {
+            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let lm = crate::equilibrium::equilibrium_fiber_length(&m, activation.at(i), mtu_length.at(i))
+                .map_err(|e| (i, e))?;
+            // SAFETY: index i < n belongs to this chunk only.
+            unsafe { *po.0.add(i) = lm };
         }
         Ok(())
     })

@@ -11,9 +11,12 @@
 pub mod batch;
 pub mod curves;
 pub mod dopri5;
+pub mod equilibrium;
 pub mod error;
 pub mod muscle;
 pub mod params;
+pub mod signal;
+pub mod simulate;
 
 pub use error::ThelenError;
 pub use muscle::{derivatives, evaluate, Muscle, Outputs, OUTPUTS};

@@ -29,12 +29,14 @@ pub struct Signal<'a> {
     pub kind: Kind,
     pub times: &'a [f64],
     pub coef: &'a [[f64; 4]],
+    /// Steps only: node 0's value, which holds at `t_0` itself.
+    pub initial: f64,
 }
 
 impl<'a> Signal<'a> {
     /// A constant signal (`coef` must hold the value as `[v, 0, 0, 0]`).
     pub fn constant(coef: &'a [[f64; 4]]) -> Self {
-        Signal { kind: Kind::Constant, times: &[], coef }
+        Signal { kind: Kind::Constant, times: &[], coef, initial: coef[0][0] }
     }
 
     /// The closed span on which the signal is defined.
@@ -84,8 +86,11 @@ impl<'a> Signal<'a> {
         c[1] + s * (2.0 * c[2] + s * 3.0 * c[3])
     }
 
-    /// Value at `t` (piece by `piece_at`).
+    /// Value at `t` (piece by `piece_at`; a step signal holds node 0's value at `t_0`).
     pub fn value(&self, t: f64) -> f64 {
+        if self.kind == Kind::Steps && t <= self.times[0] {
+            return self.initial;
+        }
         self.value_in(self.piece_at(t), t)
     }
 

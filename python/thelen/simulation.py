@@ -1,0 +1,298 @@
+"""Initial equilibrium and forward simulation of one muscle or thousands.
+
+``simulate`` integrates activation and fiber length with the project's own
+Dormand-Prince 5(4) (``crates/thelen/src/dopri5.rs``): adaptive steps under a
+PI controller, FSAL, Hairer's initial step, 4th-order dense output at the
+requested times (never extrapolated), a step ending exactly on every knot of
+the input signals, and the model's kinks located as events so that the
+error keeps scaling with the tolerance (``crates/thelen/src/simulate.rs``).
+Each muscle of a set is its own adaptive solve, run in parallel over all
+cores with the interpreter released; its numbers do not depend on the
+number of threads.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+
+from . import _core
+from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
+from .errors import EquilibriumError, SimulationError
+from .model import OUTPUTS
+from .params import MuscleParams
+from .signal import Signal, as_signal
+
+__all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTPUTS"]
+
+#: The quantities of a SimulationResult, in the core's order.
+SIM_OUTPUTS: tuple[str, ...] = tuple(_core.SIM_OUTPUTS)
+
+_KIND = {"constant": 0, "linear": 1, "cubic": 1, "steps": 2}
+
+
+def equilibrium_fiber_length(params: Any, activation: Any, mtu_length: Any, *, threads: int | None = None) -> np.ndarray:
+    """The fiber length (m) at which the fiber is isometric (fiber velocity zero).
+
+    Solves F^T(eT) = cos(alpha) (Fa + F^PE) with Fa = max(a, 1e-6) fl, for
+    scalars, arrays and sets of muscles (NumPy broadcasting). Where several
+    fiber lengths are isometric, the one returned is the stable equilibrium
+    whose basin holds the optimal fiber length: the fiber, started at its
+    optimal length and held at this activation and muscle-tendon length,
+    settles there (``crates/thelen/src/equilibrium.rs`` documents the search).
+
+    Raises
+    ------
+    EquilibriumError
+        No isometric fiber length exists (the message says why).
+    ValueError
+        An input outside its domain (activation in [0, 1], mtu_length > 0).
+    """
+    params = as_params(params)
+    states = {"activation": as_float("activation", activation), "mtu_length": as_float("mtu_length", mtu_length)}
+    shape = broadcast_shape(states, params)
+    n = int(np.prod(shape, dtype=np.int64))
+    if n == 0:
+        return np.empty(shape)
+    try:
+        out = _core.equilibrium(
+            param_columns(params, shape), column(states["activation"], shape), column(states["mtu_length"], shape), n, threads
+        )
+    except ValueError as exc:
+        err = state_error(exc, shape)
+        if str(err).startswith("no isometric fiber length"):
+            raise EquilibriumError(str(err)) from None
+        raise err from None
+    return out.reshape(shape)
+
+
+class SimulationResult:
+    """Trajectories of a simulation: ``t`` (T,) and, per quantity, arrays of
+    shape (T,) for one muscle or (N, T) for a set.
+
+    Quantities: ``activation``, ``fiber_length`` (the states), ``excitation``,
+    ``mtu_length``, ``mtu_speed`` (the inputs), and every quantity of
+    ``thelen.evaluate`` (``tendon_force``, ``fiber_velocity``,
+    ``pennation_angle``, ...). ``stats`` holds per muscle the accepted and
+    rejected steps, the function evaluations, the events located and the
+    segments; ``status`` is ``"success"`` or the failure's message per
+    muscle, ``success`` whether all succeeded. After a failure a muscle's
+    values are NaN from the first output time it did not reach.
+    """
+
+    def __init__(self, t, data, stats, status, single, names=None):
+        self.t = t
+        self._data = data
+        self.stats = stats
+        self.status = status
+        self._single = single
+        self.names = names
+
+    @property
+    def success(self) -> bool:
+        return all(s == "success" for s in self.status)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self._data[name]
+        except KeyError:
+            raise AttributeError(f"SimulationResult has no quantity {name!r}; quantities are {', '.join(self._data)}") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._data[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._data
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def keys(self):
+        return self._data.keys()
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return dict(self._data)
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(self._data))
+
+    def __repr__(self) -> str:
+        n = 1 if self._single else len(self.status)
+        st = self.stats
+        return (
+            f"SimulationResult({n} muscle(s), {self.t.size} times in [{self.t[0]:g}, {self.t[-1]:g}] s, "
+            f"{int(st['n_accepted'].sum())} steps, {int(st['n_fev'].sum())} evaluations, "
+            f"{'success' if self.success else 'FAILED'})"
+        )
+
+
+def _check_t(t: Any) -> np.ndarray:
+    t = as_float("t", t)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError(f"t: output times must be a 1-D array of at least 2 times, got shape {t.shape}")
+    bad = ~np.isfinite(t)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"t: output times must be finite, got {t[i]!r} at index {i}")
+    d = np.diff(t)
+    if (d <= 0).any():
+        i = int(np.argmax(d <= 0))
+        raise ValueError(f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}")
+    return np.ascontiguousarray(t)
+
+
+def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
+    """Check a signal against the output times and its physical range; pack it for the core."""
+    a, b = sig.span
+    if t[0] < a or t[-1] > b:
+        raise ValueError(f"{name}: output times [{t[0]!r}, {t[-1]!r}] are outside the signal's span [{a!r}, {b!r}]")
+    rows = sig.coef.shape[0]
+    if rows != 1 and rows != n:
+        raise ValueError(f"{name}: has values for {rows} muscles, but there are {n}")
+    v = np.asarray(sig.values)
+    if (v < lo).any() or (hi is not None and (v > hi).any()):
+        idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
+        rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
+        raise ValueError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}")
+    times = np.ascontiguousarray(sig.times if sig.times is not None else np.zeros(0), dtype=np.float64)
+    initial = np.ascontiguousarray(np.atleast_2d(sig.values)[:, 0] if sig.kind != "constant" else sig.coef[:, 0, 0], dtype=np.float64)
+    return (_KIND[sig.kind], times, np.ascontiguousarray(sig.coef, dtype=np.float64).reshape(-1), rows, initial)
+
+
+def simulate(
+    params: Any,
+    t: Any,
+    excitation: Any,
+    mtu_length: Any,
+    initial_activation: Any = None,
+    initial_fiber_length: Any = None,
+    rtol: float = 1e-8,
+    atol: float | None = None,
+    *,
+    h_max: float | None = None,
+    max_steps: int = 1_000_000,
+    events: bool = True,
+    threads: int | None = None,
+    on_failure: str = "raise",
+    names: Sequence[str] | None = None,
+) -> SimulationResult:
+    """Simulate one muscle, or a set of N muscles, over the output times ``t``.
+
+    Parameters
+    ----------
+    params : MuscleParams
+        One muscle (scalar fields) or N muscles (fields of shape (N,)).
+    t : array_like, shape (T,)
+        Output times, s, strictly increasing, inside both signals' spans.
+    excitation : Signal, float, or array
+        u(t) in [0, 1]: a ``Signal`` (values may carry a muscle axis), a
+        constant (scalar, or (N,) per muscle), or samples on ``t``
+        (shape (T,) or (N, T), interpolated linearly).
+    mtu_length : Signal, float, or array
+        lMT(t) in m, > 0; same forms. Its derivative is the ``mtu_speed``
+        (use ``Signal.cubic`` for a smooth speed).
+    initial_activation : float or (N,), optional
+        Activation at t[0]; default: the excitation at t[0].
+    initial_fiber_length : float or (N,), optional
+        Fiber length at t[0], m; default: ``equilibrium_fiber_length`` at t[0].
+    rtol : float
+        Relative tolerance, in [1e-13, 1e-1].
+    atol : float, optional
+        Absolute tolerance in natural units (activation, and fiber length in
+        optimal fiber lengths); default ``rtol / 100``.
+    h_max : float, optional
+        Largest step, s.
+    max_steps : int
+        Most step attempts per muscle.
+    events : bool
+        Locate the model's kinks as events (default True; False shows what
+        the error control alone achieves).
+    threads : int, optional
+        Worker threads (default: all cores).
+    on_failure : "raise" or "return"
+        What a failed integration does: raise ``SimulationError`` (the
+        default; the partial result is its ``result`` attribute), or return
+        the result with ``status`` saying what failed.
+    names : sequence of str, optional
+        Muscle names, kept on the result (and used in messages).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    params = as_params(params)
+    if len(params.shape) > 1:
+        raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {params.shape}")
+    t = _check_t(t)
+    exc = as_signal(excitation, t, "excitation", kind="linear")
+    mtu = as_signal(mtu_length, t, "mtu_length", kind="linear")
+    counts = {c for c in (params.shape[0] if params.shape else None, exc.coef.shape[0] if exc.n_muscles else None, mtu.coef.shape[0] if mtu.n_muscles else None) if c is not None}
+    if len(counts) > 1:
+        raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
+    n = counts.pop() if counts else 1
+    single = not params.shape and exc.n_muscles is None and mtu.n_muscles is None
+    if names is not None and len(names) != n:
+        raise ValueError(f"names: {len(names)} names for {n} muscles")
+    if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
+        raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
+    atol = rtol / 100 if atol is None else atol
+    if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= 0.1):
+        raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
+    h_max = math.inf if h_max is None else float(h_max)
+    if not h_max > 0:
+        raise ValueError(f"h_max must be > 0, got {h_max!r}")
+    if not (isinstance(max_steps, (int, np.integer)) and max_steps >= 1):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if on_failure not in ("raise", "return"):
+        raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
+    exc_arg = _signal_arg(exc, "excitation", t, n, 0.0, 1.0)
+    mtu_arg = _signal_arg(mtu, "mtu_length", t, n, 1e-300, None)
+
+    def initial(x, name, lo, hi):
+        if x is None:
+            return np.full(1, np.nan)
+        arr = as_float(name, x)
+        if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
+            raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
+        bad = ~np.isfinite(arr) | (arr < lo) | ((arr > hi) if hi is not None else False)
+        if lo == 0.0 and name == "initial_fiber_length":
+            bad |= arr <= 0
+        if bad.any():
+            i = int(np.argmax(bad.reshape(-1)))
+            rng = f"in [{lo}, {hi}]" if hi is not None else "finite and > 0"
+            raise ValueError(f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""))
+        return np.ascontiguousarray(arr.reshape(-1), dtype=np.float64)
+
+    a0 = initial(initial_activation, "initial_activation", 0.0, 1.0)
+    l0 = initial(initial_fiber_length, "initial_fiber_length", 0.0, None)
+    shape = (n,) if params.shape or n > 1 else ()
+    pcols = param_columns(params, (n,) if params.shape else ())
+    atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), (n,) if params.shape else ())
+    outs, stats, status = _core.simulate(
+        pcols, n, t, exc_arg, mtu_arg, a0, l0, float(rtol), float(atol), atol_l, h_max, int(max_steps), bool(events), threads
+    )
+    tn = t.size
+    data = {k: (v.reshape(tn) if single else v.reshape(n, tn)) for k, v in zip(SIM_OUTPUTS, outs)}
+    st = np.asarray(stats, dtype=np.int64).reshape(n, 5)
+    keys = ("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments")
+    stats_d = {k: (st[0, i] if single else st[:, i]) for i, k in enumerate(keys)}
+    stats_d = {k: np.asarray(v) for k, v in stats_d.items()}
+    status_s = []
+    for i, s in enumerate(status):
+        if s is None:
+            status_s.append("success")
+        else:
+            msg, tf = s
+            status_s.append(msg if math.isnan(tf) else f"integration failed at t = {tf!r} s: {msg}")
+    result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None)
+    if on_failure == "raise" and not result.success:
+        bad = [(i, s) for i, s in enumerate(status_s) if s != "success"]
+        label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731
+        lines = "; ".join(f"{label(i)}: {s}" for i, s in bad[:5])
+        more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
+        err = SimulationError(f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}")
+        err.result = result
+        raise err
+    return result
