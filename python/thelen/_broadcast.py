@@ -45,9 +45,21 @@ def column(x: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(x, shape), dtype=np.float64).reshape(-1)
 
 
+_COLUMNS: dict[tuple[int, tuple[int, ...]], tuple[MuscleParams, list[np.ndarray]]] = {}
+
+
 def param_columns(params: MuscleParams, shape: tuple[int, ...]) -> list[np.ndarray]:
+    """The 15 parameter columns for the core (cached: a MuscleParams is immutable)."""
+    key = (id(params), shape)
+    hit = _COLUMNS.get(key)
+    if hit is not None and hit[0] is params:
+        return hit[1]
     vals = params._values  # validated, read-only arrays
-    return [column(vals[k], shape) for k in FIELDS]
+    cols = [column(vals[k], shape) for k in FIELDS]
+    if len(_COLUMNS) > 256:
+        _COLUMNS.clear()
+    _COLUMNS[key] = (params, cols)
+    return cols
 
 
 def state_error(exc: ValueError, shape: tuple[int, ...]) -> ValueError:

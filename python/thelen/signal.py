@@ -102,7 +102,7 @@ class Signal:
     0.0
     """
 
-    __slots__ = ("kind", "times", "values", "coef")
+    __slots__ = ("kind", "times", "values", "coef", "_packed")
 
     def __init__(self, kind: str, times: np.ndarray | None, values: np.ndarray, coef: np.ndarray) -> None:
         if kind not in _KINDS:
@@ -111,6 +111,7 @@ class Signal:
         self.times = times
         self.values = values
         self.coef = coef  # (rows, pieces, 4): c0 + c1 s + c2 s^2 + c3 s^3, s = t - times[piece]
+        self._packed = None  # the arrays handed to the core, made once (thelen.simulation)
 
     # -- constructors ---------------------------------------------------------
     @classmethod

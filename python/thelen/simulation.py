@@ -132,11 +132,13 @@ def _check_t(t: Any) -> np.ndarray:
     t = as_float("t", t)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"t: output times must be a 1-D array of at least 2 times, got shape {t.shape}")
+    d = t[1:] - t[:-1]
+    if np.isfinite(t).all() and (d > 0).all():
+        return np.ascontiguousarray(t)
     bad = ~np.isfinite(t)
     if bad.any():
         i = int(np.argmax(bad))
         raise ValueError(f"t: output times must be finite, got {t[i]!r} at index {i}")
-    d = np.diff(t)
     if (d <= 0).any():
         i = int(np.argmax(d <= 0))
         raise ValueError(f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}")
@@ -151,6 +153,9 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
     rows = sig.coef.shape[0]
     if rows != 1 and rows != n:
         raise ValueError(f"{name}: has values for {rows} muscles, but there are {n}")
+    packed = sig._packed
+    if packed is not None and packed[0] == (name, lo, hi):
+        return packed[1]
     v = np.asarray(sig.values)
     if (v < lo).any() or (hi is not None and (v > hi).any()):
         idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
@@ -158,7 +163,9 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
         raise ValueError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}")
     times = np.ascontiguousarray(sig.times if sig.times is not None else np.zeros(0), dtype=np.float64)
     initial = np.ascontiguousarray(np.atleast_2d(sig.values)[:, 0] if sig.kind != "constant" else sig.coef[:, 0, 0], dtype=np.float64)
-    return (_KIND[sig.kind], times, np.ascontiguousarray(sig.coef, dtype=np.float64).reshape(-1), rows, initial)
+    arg = (_KIND[sig.kind], times, np.ascontiguousarray(sig.coef, dtype=np.float64).reshape(-1), rows, initial)
+    sig._packed = ((name, lo, hi), arg)
+    return arg
 
 
 def simulate(

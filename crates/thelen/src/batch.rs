@@ -126,6 +126,10 @@ where
     F: Fn(usize, usize) -> Result<(), (usize, ThelenError)> + Sync,
 {
     let nchunks = n.div_ceil(CHUNK);
+    if nchunks <= 1 {
+        // one chunk: run it here, without waking the thread pool
+        return body(0, n);
+    }
     let errors: Vec<(usize, ThelenError)> = (0..nchunks)
         .into_par_iter()
         .filter_map(|c| body(c * CHUNK, ((c + 1) * CHUNK).min(n)).err())
@@ -281,9 +285,7 @@ pub fn simulate_many(
     let nt = t_out.len();
     assert!(out.iter().all(|o| o.len() == jobs.len() * nt));
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
-    jobs.par_iter()
-        .enumerate()
-        .map(|(i, job)| {
+    let run = |(i, job): (usize, &Job)| {
             let ptrs = &ptrs;
             let write = |q: usize, j: usize, v: f64| {
                 // SAFETY: row i belongs to this task only.
@@ -325,8 +327,12 @@ pub fn simulate_many(
                 }
             }
             (sol.stats, sol.status)
-        })
-        .collect()
+    };
+    if jobs.len() == 1 {
+        // one muscle: solve it here, without waking the thread pool
+        return jobs.iter().enumerate().map(run).collect();
+    }
+    jobs.par_iter().enumerate().map(run).collect()
 }
 
 /// The isometric fiber length of `n` (activation, muscle-tendon length)
