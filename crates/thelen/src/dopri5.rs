@@ -45,8 +45,12 @@
 //! use, tests).
 //!
 //! The right-hand side is any `FnMut(f64, &[f64; N]) -> Result<[f64; N], E>`;
-//! returning `Err(e)` means "the state left the valid domain" and stops the
-//! integration with [`Dopri5Error::Domain`].
+//! returning `Err(e)` means "the state left the valid domain". A trial step
+//! whose stages leave the domain (or give a non-finite derivative) is
+//! rejected and retried five times shorter, since a smaller step may stay
+//! inside; only when that would underflow the step size does the
+//! integration stop, with [`Dopri5Error::Domain`] (or
+//! [`Dopri5Error::NonFiniteDerivative`]).
 
 // NaN-safe comparisons `!(x > y)` are intended; index loops over `0..N`
 // mirror the formulas.
@@ -677,7 +681,21 @@ impl<const N: usize> Dopri5<N> {
             let (t1, last) = if !last && t1 >= target { (target, true) } else { (t1, last) };
             let h_step = t1 - t;
 
-            let st = self.step(&mut f, t, &y, &f0, t1)?;
+            let st = match self.step(&mut f, t, &y, &f0, t1) {
+                Ok(st) => st,
+                // A trial step whose stages leave the domain (or give a
+                // non-finite derivative) is rejected and retried five times
+                // shorter; only when the step size underflows is it reported.
+                Err(Dopri5Error::Domain { .. }) | Err(Dopri5Error::NonFiniteDerivative { .. })
+                    if h_step * self.fac_min > 16.0 * f64::EPSILON * t.abs() && h_step * self.fac_min >= f64::MIN_POSITIVE =>
+                {
+                    self.stats.n_rejected += 1;
+                    rejected_last = true;
+                    h = h_step * self.fac_min;
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
             let err = st.error_norm(self.rtol, &self.atol);
 
             // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio.
