@@ -49,7 +49,8 @@ _vasin = np.frompyfunc(math.asin, 1, 1)
 
 
 def exp(x):
-    return np.asarray(_vexp(np.asarray(x, dtype=float)), dtype=float)
+    with np.errstate(over="ignore"):
+        return np.asarray(_vexp(np.asarray(x, dtype=float)), dtype=float)
 
 
 def sin(x):
