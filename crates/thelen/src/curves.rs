@@ -34,7 +34,7 @@ pub fn passive_force_length(norm_fiber_length: f64, fmax_muscle_strain: f64, ksh
     passive_force_length_with(norm_fiber_length, fmax_muscle_strain, kshape_passive, kshape_passive.exp())
 }
 
-/// `passive_force_length` with exp(kPE) given (computed once per muscle on the hot path).
+/// `passive_force_length` with exp(kPE) computed once per muscle (the same operations).
 #[inline(always)]
 pub fn passive_force_length_with(norm_fiber_length: f64, fmax_muscle_strain: f64, kshape_passive: f64, exp_kshape_passive: f64) -> f64 {
     let x = norm_fiber_length;
@@ -50,9 +50,15 @@ pub fn passive_force_length_with(norm_fiber_length: f64, fmax_muscle_strain: f64
 /// Seed: F^T(eT) = 0.001 (1 + eT) + {linear above eps_toe, exponential toe, 0 below slack}.
 #[inline(always)]
 pub fn tendon_force_length(tendon_strain: f64, fmax_tendon_strain: f64) -> f64 {
-    let e = tendon_strain;
     let e_toe = TOE_STRAIN_FRACTION * fmax_tendon_strain;
     let k_lin = KLIN_NUMERATOR / fmax_tendon_strain;
+    tendon_force_length_with(tendon_strain, e_toe, k_lin)
+}
+
+/// `tendon_force_length` with eps_toe and k_lin computed once per muscle (the same operations).
+#[inline(always)]
+pub fn tendon_force_length_with(tendon_strain: f64, e_toe: f64, k_lin: f64) -> f64 {
+    let e = tendon_strain;
     let f = if e > e_toe {
         k_lin * (e - e_toe) + FTOE // eT > eps_toe
     } else if e > 0.0 {
@@ -123,3 +129,4 @@ pub fn force_velocity_inverse(
         gv0 + ((gv1 - gv0) / (g1 - g0)) * (fce - g0)
     }
 }
+

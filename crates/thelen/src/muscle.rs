@@ -6,7 +6,7 @@
 
 use crate::curves::{
     active_force_length, force_velocity_inverse, passive_force_length, passive_force_length_with, tendon_force_length,
-    EPSILON,
+    tendon_force_length_with, EPSILON, KLIN_NUMERATOR, TOE_STRAIN_FRACTION,
 };
 use crate::params::MuscleParams;
 
@@ -211,14 +211,28 @@ pub fn evaluate(
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Muscle {
     pub p: MuscleParams,
+    /// w = l0 sin(alpha0)
     pub muscle_width: f64,
+    /// exp(kPE)
     pub exp_kshape_passive: f64,
+    /// eps_toe = 0.609 eps_0^T
+    pub toe_strain: f64,
+    /// k_lin = 1.712 / eps_0^T
+    pub k_lin: f64,
 }
 
 impl Muscle {
+    /// The constants, computed with exactly the operations of `curves`, so
+    /// that the hot path and `evaluate` agree to the last bit.
     #[inline(always)]
     pub fn new(p: &MuscleParams) -> Self {
-        Muscle { p: *p, muscle_width: p.muscle_width(), exp_kshape_passive: p.kshape_passive.exp() }
+        Muscle {
+            p: *p,
+            muscle_width: p.muscle_width(),
+            exp_kshape_passive: p.kshape_passive.exp(),
+            toe_strain: TOE_STRAIN_FRACTION * p.fmax_tendon_strain,
+            k_lin: KLIN_NUMERATOR / p.fmax_tendon_strain,
+        }
     }
 }
 
@@ -245,7 +259,7 @@ pub fn fiber_velocity_and_tendon_length(
     let cos_alpha = cos_pennation(lm, m.muscle_width);
     let tendon_length = mtu_length - lm * cos_alpha;
     let tendon_strain = tendon_length / p.tendon_slack_length - 1.0;
-    let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain);
+    let fse = tendon_force_length_with(tendon_strain, m.toe_strain, m.k_lin);
     if cos_alpha == 0.0 {
         return (if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed }, tendon_length);
     }

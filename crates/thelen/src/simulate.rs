@@ -23,7 +23,7 @@
 //!   velocity is set to zero: the fiber length never goes below the muscle
 //!   width. The event lM = w lands the state exactly on w.
 
-use crate::curves::{EPSILON, EXTRAP, TOE_STRAIN_FRACTION};
+use crate::curves::{active_force_length, passive_force_length_with, tendon_force_length_with, EPSILON, EXTRAP};
 use crate::dopri5::{Control, Dopri5, Dopri5Error, Step};
 use crate::error::ThelenError;
 use crate::muscle::{self, Muscle};
@@ -88,23 +88,62 @@ pub struct Inputs<'a> {
 #[inline]
 pub fn switches(m: &Muscle, excitation: f64, activation: f64, fiber_length: f64, mtu_length: f64) -> [f64; NSWITCH] {
     let p = &m.p;
-    let o = muscle::evaluate(p, activation, fiber_length, mtu_length, excitation, 0.0);
-    let fa = (if activation < EPSILON { EPSILON } else { activation }) * o.active_force_length;
-    let fce = o.contractile_force / p.max_isometric_force;
-    let e_toe = TOE_STRAIN_FRACTION * p.fmax_tendon_strain;
+    let x = fiber_length / p.optimal_fiber_length;
+    let cos_alpha = muscle::cos_pennation(fiber_length, m.muscle_width);
+    let tendon_strain = (mtu_length - fiber_length * cos_alpha) / p.tendon_slack_length - 1.0;
+    let fse = tendon_force_length_with(tendon_strain, m.toe_strain, m.k_lin);
+    let fl = active_force_length(x, p.kshape_active);
+    let fpe = passive_force_length_with(x, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
+    let fa = (if activation < EPSILON { EPSILON } else { activation }) * fl;
+    let fce = if cos_alpha == 0.0 { f64::NAN } else { fse / cos_alpha - fpe };
     let width = m.muscle_width;
     [
-        fce - fa,                                      // inverse force-velocity: v = 0
-        fce,                                           // inverse force-velocity: F^CE = 0
-        fce - EXTRAP * fa * p.flen,                    // inverse force-velocity: extrapolation above
-        o.tendon_strain / p.fmax_tendon_strain,        // tendon: slack
-        o.tendon_strain / e_toe - 1.0,                 // tendon: toe to linear
-        o.norm_fiber_length - (1.0 + p.fmax_muscle_strain), // passive: exponential to linear
-        excitation - activation,                       // activation rate: tau_act / tau_deact
-        activation / EPSILON - 1.0,                    // activation floor of the force-velocity
-        activation - 1.0,                              // Vmax: (Vmax0 + a (Vmax - Vmax0)) until a = 1
+        fce - fa,                                   // inverse force-velocity: v = 0
+        fce,                                        // inverse force-velocity: F^CE = 0
+        fce - EXTRAP * fa * p.flen,                 // inverse force-velocity: extrapolation above
+        tendon_strain / p.fmax_tendon_strain,       // tendon: slack
+        tendon_strain / m.toe_strain - 1.0,         // tendon: toe to linear
+        x - (1.0 + p.fmax_muscle_strain),           // passive: exponential to linear
+        excitation - activation,                    // activation rate: tau_act / tau_deact
+        activation / EPSILON - 1.0,                 // activation floor of the force-velocity
+        activation - 1.0,                           // Vmax: (Vmax0 + a (Vmax - Vmax0)) until a = 1
         if width > 0.0 { width / fiber_length - 1.0 } else { f64::NAN }, // pennation pi/2
     ]
+}
+
+/// The first time in (t0, t1] at which `s0 * g(t) + SWITCH_TOL` turns
+/// negative (the switching function is past zero on the new side), by the
+/// Illinois variant of regula falsi on a bracket that always changes sign.
+/// `phi0` > 0 and `phi1` < 0 are its values at t0 and t1.
+fn locate(mut g: impl FnMut(f64) -> f64, t0: f64, t1: f64, phi0: f64, phi1: f64) -> f64 {
+    let (mut a, mut fa, mut b, mut fb) = (t0, phi0, t1, phi1);
+    let mut side = 0i8;
+    for _ in 0..100 {
+        if b - a <= 4.0 * f64::EPSILON * b.abs().max(f64::MIN_POSITIVE) {
+            break;
+        }
+        let mut c = (a * fb - b * fa) / (fb - fa);
+        if !(c > a && c < b) {
+            c = 0.5 * (a + b);
+        }
+        let fc = g(c);
+        if fc < 0.0 {
+            b = c;
+            fb = fc;
+            if side == -1 {
+                fa *= 0.5;
+            }
+            side = -1;
+        } else {
+            a = c;
+            fa = fc;
+            if side == 1 {
+                fb *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    b
 }
 
 /// The sign of a switching function, 0 where it has none.
@@ -211,20 +250,13 @@ pub fn simulate(p: &MuscleParams, inputs: &Inputs, t_out: &[f64], initial: [f64;
                             continue;
                         }
                         if sign(g1[k]) == -s0 {
-                            // bisect on the dense output for the first time with the new sign
-                            let (mut lo, mut hi) = (st.t0, st.t1);
-                            for _ in 0..200 {
-                                let mid = 0.5 * (lo + hi);
-                                if !(mid > lo && mid < hi) {
-                                    break;
-                                }
-                                let gm = g_at(mid, &st.dense(mid))[k];
-                                if sign(gm) == -s0 {
-                                    hi = mid;
-                                } else {
-                                    lo = mid;
-                                }
+                            let phi = |tt: f64| s0 as f64 * g_at(tt, &st.dense(tt))[k] + SWITCH_TOL;
+                            let phi0 = s0 as f64 * g_at(st.t0, &st.y0)[k] + SWITCH_TOL;
+                            if !(phi0 > 0.0) {
+                                continue; // already past the kink at the step's start
                             }
+                            let phi1 = s0 as f64 * g1[k] + SWITCH_TOL;
+                            let hi = locate(phi, st.t0, st.t1, phi0, phi1);
                             if first.map(|(_, ft, _)| hi < ft).unwrap_or(true) {
                                 first = Some((k, hi, s0));
                             }
