@@ -11,6 +11,7 @@
 pub mod batch;
 pub mod curves;
 pub mod dopri5;
+pub mod equilibrium;
 pub mod error;
 pub mod muscle;
 pub mod params;
