@@ -114,6 +114,9 @@ struct Problem<'a> {
     /// max(a, EPSILON), as `force_velocity_inverse` floors it.
     af: f64,
     lmt: f64,
+    /// af * max(-dfl/dlM) * lTs * (1 + 1e-9): the tendon slope dfse/deT above
+    /// which r is proven strictly decreasing (see `Point::mono`).
+    mono_slope: f64,
 }
 
 /// The residual and what the search needs at one fiber length.
@@ -122,18 +125,23 @@ struct Point {
     x: f64,
     r: f64,
     dr: f64,
-    /// The lower bound s = fse - af - fpe of r.
+    /// The lower bound s = fse - af - fpe of r (s > 0 proves r > 0 on [.., x]).
     s: f64,
     ds: f64,
     fse: f64,
     fpe: f64,
+    /// r is strictly decreasing on [y, x] for every y <= x (see `eval`).
+    mono: bool,
 }
 
 impl<'a> Problem<'a> {
     #[inline(always)]
     fn new(m: &'a Muscle, activation: f64, mtu_length: f64) -> Self {
+        let p = &m.p;
         let af = if activation < EPSILON { EPSILON } else { activation };
-        Problem { m, af, lmt: mtu_length }
+        // max over lM of -dfl/dlM = sqrt(2 / (gamma e)) / l0
+        let max_dfl = (2.0 / (p.kshape_active * std::f64::consts::E)).sqrt() / p.optimal_fiber_length;
+        Problem { m, af, lmt: mtu_length, mono_slope: af * max_dfl * p.tendon_slack_length * (1.0 + 1e-9) }
     }
 
     /// r, dr/dlM and the bound s at lM = x; the values exactly as `muscle::fiber_velocity`.
@@ -155,11 +163,12 @@ impl<'a> Problem<'a> {
         let fa = self.af * fl;
         let r = fse - cos_alpha * (fa + fpe);
 
-        // derivatives (only steer the search; the values above decide)
+        // derivatives (they only steer the search; the values above decide)
         let e_toe = TOE_STRAIN_FRACTION * p.fmax_tendon_strain;
+        let k_lin = KLIN_NUMERATOR / p.fmax_tendon_strain;
         let dfse_de = TENDON_FLOOR
             + if e > e_toe {
-                KLIN_NUMERATOR / p.fmax_tendon_strain
+                k_lin
             } else if e > 0.0 {
                 // FTOE (exp(k e/e_toe) - 1)/(exp(k) - 1) differentiated, from its value
                 let toe = fse - TENDON_FLOOR * (1.0 + e);
@@ -176,7 +185,42 @@ impl<'a> Problem<'a> {
         let dfpe = (kpe / e0m) / l0 * if norm_fiber_length > 1.0 + e0m { 1.0 } else { fpe };
         let dfse = dfse_de * de;
         let dr = dfse - (dcos * (fa + fpe) + cos_alpha * (self.af * dfl + dfpe));
-        Point { x, r, dr, s: fse - self.af - fpe, ds: dfse - dfpe, fse, fpe }
+        // dr/dlM <= -(dfse/deT)/lTs + af max(-dfl/dlM) (cos <= 1; dcos, fpe' >= 0), and
+        // dfse/deT over all strains >= eT(x) (all fiber lengths <= x) is at least
+        // min(dfse/deT(eT(x)), k_lin + floor): the toe slope grows with strain and
+        // ends 1% above k_lin. So r falls strictly on [.., x] when that beats the fiber.
+        let mono = dfse_de.min(k_lin + TENDON_FLOOR) > self.mono_slope;
+        Point { x, r, dr, s: fse - self.af - fpe, ds: dfse - dfpe, fse, fpe, mono }
+    }
+
+    /// A first guess of the isometric fiber length, no residual evaluated: the
+    /// fiber force at the rigid-tendon fiber length sqrt((lMT - lTs)^2 + w^2),
+    /// carried by the tendon curve inverted (floor term approximated). Only a
+    /// starting point: the rule decides, with proofs, where the search may go.
+    #[inline(always)]
+    fn guess(&self) -> f64 {
+        let p = &self.m.p;
+        let l0 = p.optimal_fiber_length;
+        let w = self.m.muscle_width;
+        let lts = p.tendon_slack_length;
+        let d = self.lmt - lts;
+        let g = if d > 0.0 { (d * d + w * w).sqrt() } else { l0 };
+        let x = g / l0;
+        let cos_alpha = cos_pennation(g, w);
+        let f = cos_alpha
+            * (self.af * active_force_length(x, p.kshape_active)
+                + passive_force_length_with(x, p.fmax_muscle_strain, p.kshape_passive, self.m.exp_kshape_passive));
+        let e_toe = TOE_STRAIN_FRACTION * p.fmax_tendon_strain;
+        let f1 = f - TENDON_FLOOR;
+        let e = if f1 <= 0.0 {
+            f / TENDON_FLOOR - 1.0
+        } else if f1 >= FTOE {
+            e_toe + (f1 - FTOE) * (p.fmax_tendon_strain / KLIN_NUMERATOR)
+        } else {
+            (e_toe / KTOE) * (f1 * ((KTOE.exp() - 1.0) / FTOE)).ln_1p()
+        };
+        let d = self.lmt - lts * (1.0 + e);
+        (d.max(0.0) * d.max(0.0) + w * w).sqrt()
     }
 }
 
@@ -199,57 +243,90 @@ pub fn solve(m: &Muscle, activation: f64, mtu_length: f64) -> Result<Equilibrium
     let w = m.muscle_width;
     let lo = w.max(MIN_NORM_FIBER_LENGTH * l0);
     let hi = (mtu_length * mtu_length + w * w).sqrt();
-    let mut n = 0u32;
-    let ok = |x: f64, n: u32| Ok(Equilibrium { fiber_length: x, evaluations: n });
     if !(hi > lo) {
         return Err(too_short(&pb, activation, None));
     }
-    let x0 = l0.clamp(lo, hi);
-    let p0 = pb.eval(x0);
-    n += 1;
-    if p0.r == 0.0 {
-        return ok(x0, n);
-    }
+    let mut n = 0u32;
+    let x = start(&pb, activation, lo, hi, &mut n)?;
+    Ok(Equilibrium { fiber_length: x, evaluations: n })
+}
+
+/// How the search starts: the rule of the module documentation, entered at a
+/// first guess `y` where that is proven equivalent, else at `x0 = clamp(l0)`.
+///
+/// With y <= x0 (ascending limb, r decreasing on [lo, x0]): r(y) > 0 means the
+/// rule's root is the first + to - sign change right of y (none in [y, x0]
+/// if r(x0) > 0, the unique one there otherwise); r(y) < 0 means it is the
+/// unique root in [lo, y]. With y > x0 the same holds when `mono` proves r
+/// decreasing on [lo, y]; otherwise r(x0) is evaluated and the rule applied as
+/// written.
+fn start(pb: &Problem, activation: f64, lo: f64, hi: f64, n: &mut u32) -> Result<f64, ThelenError> {
+    let l0 = pb.m.p.optimal_fiber_length;
     let cap = SCAN_STEP * l0;
-    if p0.r > 0.0 {
-        // the fiber at l0 lengthens: the first + to - sign change right of x0
-        let x = search(&pb, x0, hi, false, p0, cap, &mut n)?;
-        return ok(x, n);
+    let x0 = l0.clamp(lo, hi);
+    let y = pb.guess();
+    let py = if y > lo && y < hi { Some(pb.eval(y)) } else { None };
+    if let Some(py) = py {
+        *n += 1;
+        if py.r == 0.0 {
+            return Ok(y);
+        }
+        if y <= x0 || py.mono {
+            return if py.r > 0.0 { search(pb, y, hi, false, py, cap, n) } else { left_of(pb, activation, lo, py, n) };
+        }
     }
-    // r(x0) < 0: the fiber at l0 shortens; the root in [lo, x0] is unique
-    if w > 0.0 {
+    let p0 = pb.eval(x0);
+    *n += 1;
+    if p0.r == 0.0 {
+        return Ok(x0);
+    }
+    if p0.r < 0.0 {
+        return left_of(pb, activation, lo, p0, n);
+    }
+    // the fiber at l0 lengthens: the first + to - sign change right of x0
+    if let Some(py) = py {
+        if py.r < 0.0 && py.x - x0 <= cap {
+            return search(pb, x0, py.x, true, py, cap, n);
+        }
+    }
+    search(pb, x0, hi, false, p0, cap, n)
+}
+
+/// The root when r(p.x) < 0 and r falls strictly on [lo, p.x]: unique in [lo, p.x] if r(lo) > 0.
+fn left_of(pb: &Problem, activation: f64, lo: f64, p: Point, n: &mut u32) -> Result<f64, ThelenError> {
+    let cap = SCAN_STEP * pb.m.p.optimal_fiber_length;
+    if pb.m.muscle_width > 0.0 {
         // r(w) = fse(lMT/lTs - 1) > 0 (cos alpha = 0): no need to evaluate it
-        let x = search(&pb, lo, x0, true, p0, cap, &mut n)?;
-        return ok(x, n);
+        return search(pb, lo, p.x, true, p, cap, n);
     }
     let pl = pb.eval(lo);
-    n += 1;
+    *n += 1;
     if pl.r == 0.0 {
-        return ok(lo, n);
+        return Ok(lo);
     }
     if pl.r > 0.0 {
-        let x = search(&pb, lo, x0, true, p0, cap, &mut n)?;
-        return ok(x, n);
+        return search(pb, lo, p.x, true, p, cap, n);
     }
     // Unpennated, and even the shortest fiber pulls harder than the tendon:
-    // l0's basin holds no equilibrium. Look right of x0 for an unstable root
-    // (- to +) and then the stable one after it; stop once fse <= fpe proves
-    // r < 0 everywhere further right (cos = 1, fse falls, fpe rises).
-    let mut p = p0;
+    // l0's basin holds no equilibrium (r < 0 on [lo, max(p.x, x0)]). Look right
+    // for an unstable root (- to +) and then the stable one after it; stop
+    // once fse <= fpe proves r < 0 everywhere further right (cos = 1, fse
+    // falls, fpe rises, Fa > 0).
+    let hi = pb.lmt;
+    let mut p = p;
     let mut steps = 0u32;
     loop {
         if p.fse <= p.fpe || p.x >= hi || steps >= MAX_SCAN_STEPS {
-            return Err(too_short(&pb, activation, Some(pl)));
+            return Err(too_short(pb, activation, Some(pl)));
         }
         let q = pb.eval((p.x + cap).min(hi));
-        n += 1;
+        *n += 1;
         steps += 1;
         if q.r == 0.0 {
-            return ok(q.x, n);
+            return Ok(q.x);
         }
         if q.r > 0.0 {
-            let x = search(&pb, q.x, hi, false, q, cap, &mut n)?;
-            return ok(x, n);
+            return search(pb, q.x, hi, false, q, cap, n);
         }
         p = q;
     }
@@ -282,8 +359,9 @@ fn too_short(pb: &Problem, activation: f64, shortest: Option<Point>) -> ThelenEr
 
 /// The search from `p`: a scan to the right (`bracketed == false`: `r(a) > 0`,
 /// `b` the end of the domain, `p.x == a`) that becomes a safeguarded Newton
-/// refinement once a bracket `r(a) > 0 > r(b)` no wider than `cap` is found
-/// (or given: `bracketed == true`, `p.x` one end of it).
+/// refinement once a bracket `r(a) > 0 > r(b)` is found in which the first
+/// sign change right of `a` is proven to lie (no wider than `cap`, or `r`
+/// proven decreasing on it), or given (`bracketed == true`, `p.x` in `[a, b]`).
 fn search(
     pb: &Problem,
     mut a: f64,
@@ -294,7 +372,6 @@ fn search(
     n: &mut u32,
 ) -> Result<f64, ThelenError> {
     let mut dx = b - a;
-    let mut dx_old = dx;
     let mut iterations = 0u32;
     let mut steps = 0u32;
     loop {
@@ -303,7 +380,32 @@ fn search(
         if bracketed && b - a <= 2.0 * tol {
             return Ok(x);
         }
-        let newton = x - p.r / p.dr;
+        let step = -p.r / p.dr;
+        let newton = x + step;
+        if step.abs() <= tol && (bracketed || step >= 0.0) {
+            // converged: confirm a bracket no wider than 2 tol with one probe beyond the root estimate
+            let probe = if p.r > 0.0 { newton + tol } else { newton - tol };
+            if bracketed && (probe >= b || probe <= a) {
+                return Ok(newton);
+            }
+            if probe < b {
+                let q = pb.eval(probe);
+                *n += 1;
+                if q.r == 0.0 {
+                    return Ok(probe);
+                }
+                if (q.r > 0.0) != (p.r > 0.0) {
+                    return Ok(newton);
+                }
+                if q.r > 0.0 {
+                    a = probe;
+                } else {
+                    b = probe;
+                }
+                p = q;
+                continue;
+            }
+        }
         let next;
         if bracketed {
             iterations += 1;
@@ -312,39 +414,16 @@ fn search(
                     reason: format!("the refinement did not converge in {MAX_ITERATIONS} iterations in [{a}, {b}] m"),
                 });
             }
+            let dx_old = dx;
             if newton > a && newton < b && (2.0 * p.r).abs() <= (dx_old * p.dr).abs() {
-                dx_old = dx;
-                dx = newton - x;
-                if dx.abs() <= tol {
-                    // converged: confirm the bracket with one probe beyond the root estimate
-                    let probe = if p.r > 0.0 { newton + tol } else { newton - tol };
-                    if probe >= b || probe <= a {
-                        return Ok(newton);
-                    }
-                    let q = pb.eval(probe);
-                    *n += 1;
-                    if q.r == 0.0 {
-                        return Ok(probe);
-                    }
-                    if (q.r > 0.0) != (p.r > 0.0) {
-                        return Ok(newton);
-                    }
-                    if q.r > 0.0 {
-                        a = probe;
-                    } else {
-                        b = probe;
-                    }
-                    p = q;
-                    continue;
-                }
+                dx = step;
                 next = newton;
             } else {
-                dx_old = dx;
                 dx = 0.5 * (b - a);
                 next = a + dx;
             }
         } else {
-            // scan: r(a) > 0, p.x == a
+            // scan: r(a) > 0, p.x == a; every step <= cap unless proven root-free or monotone
             steps += 1;
             if a >= b || steps > MAX_SCAN_STEPS {
                 return Err(ThelenError::NoEquilibrium {
@@ -354,36 +433,39 @@ fn search(
                     ),
                 });
             }
-            let step = newton - x; // > 0 when r decreases
             if p.dr < 0.0 && step <= cap {
-                if step <= tol {
-                    let probe = newton + tol;
-                    if probe < b {
-                        let q = pb.eval(probe);
-                        *n += 1;
-                        if q.r == 0.0 {
-                            return Ok(probe);
-                        }
-                        if q.r < 0.0 {
-                            return Ok(newton);
-                        }
-                        a = probe;
-                        p = q;
-                        continue;
-                    }
-                }
                 next = newton.min(b);
             } else {
+                let mut proven = None;
+                if p.dr < 0.0 && newton < b {
+                    let q = pb.eval(newton);
+                    *n += 1;
+                    if q.mono || q.s > 0.0 {
+                        proven = Some(q);
+                    }
+                }
                 let jump = if p.s > 0.0 && p.ds < 0.0 { 0.9 * (p.s / -p.ds) } else { 0.0 };
-                if jump > cap && x + jump < b {
-                    // r >= s > 0 on [a, y] when s(y) > 0: a root-free jump
+                if proven.is_none() && jump > cap && x + jump < b {
                     let q = pb.eval(x + jump);
                     *n += 1;
                     if q.s > 0.0 {
-                        a = q.x;
-                        p = q;
-                        continue;
+                        proven = Some(q);
                     }
+                }
+                if let Some(q) = proven {
+                    // s(q) > 0: r >= s > 0 on [a, q.x]; mono: r falls on [a, q.x]
+                    if q.r == 0.0 {
+                        return Ok(q.x);
+                    }
+                    if q.r > 0.0 {
+                        a = q.x;
+                    } else {
+                        b = q.x;
+                        bracketed = true;
+                        dx = b - a;
+                    }
+                    p = q;
+                    continue;
                 }
                 next = (x + cap).min(b);
             }
@@ -400,7 +482,6 @@ fn search(
             if !bracketed {
                 bracketed = true;
                 dx = b - a;
-                dx_old = dx;
             }
         }
         p = q;
