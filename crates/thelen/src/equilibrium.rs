@@ -60,15 +60,38 @@
 //!   With the seed's passive curve this never finds a root, and the answer is
 //!   `NoEquilibrium`; only exotic, very weak passive curves have one.
 //!
+//! A consequence: since `r` is strictly decreasing on `[lo, l0]`, the rule
+//! always returns the *shortest* root (it is stable, as `r(lo) > 0`), except in
+//! the unpennated fallback just described. The search may start at a cheap
+//! first guess (the fiber force at the rigid-tendon fiber length
+//! `sqrt((lMT - lTs)^2 + w^2)`, carried by the inverted tendon curve) instead of
+//! at `x0`, but only where that is proven to lead to the same root: a guess
+//! `y <= x0` always (ascending limb), a guess `y > x0` only when `r` is proven
+//! strictly decreasing on `[lo, y]` (`dfse/deT / lTs` above `a * max|dfl/dlM|`,
+//! which bounds the only term of `dr/dlM` that can be positive). The same proof
+//! lets the scan take Newton steps longer than `0.05 l0`.
+//!
 //! # Refinement
 //! Inside a sign-changing bracket `[a, b]` (`r(a) > 0 > r(b)`) a safeguarded
 //! Newton iteration (analytic derivative; bisection whenever the Newton point
 //! leaves the bracket or does not halve the step of two iterations ago) always
 //! keeps a bracket, so the kinks of the curves (tendon at `eT = 0` and
 //! `0.609 eps0T`, passive at `lM/l0 = 1 + eps0M`) cannot make it diverge. It stops
-//! when `r == 0` or the bracket is at most `4 * f64::EPSILON * lM` wide: a Newton
-//! correction smaller than `2 eps lM` is confirmed by one probe `2 eps lM` beyond
-//! it, on the far side. At most [`MAX_ITERATIONS`] refinement iterations.
+//! when `r == 0` or the bracket is at most `4 * f64::EPSILON * lM` wide: a
+//! converged Newton point (correction below `2 eps lM`, or below `1e-8 lM` right
+//! after a Newton step that small) is confirmed by one probe `2 eps lM` beyond
+//! it, on the far side. Where roundoff in `r` (about 1e-15) hides the sign change
+//! over a few ulps, each further probe goes 4 times as far, so the final bracket
+//! is then a few tens of ulps at most. At most [`MAX_ITERATIONS`] refinement
+//! iterations.
+//!
+//! Conditioning: with fibers almost perpendicular to the tendon (`lM -> w`, a
+//! muscle-tendon unit far shorter than the fiber) `Fce = fse / cos(alpha)`
+//! amplifies roundoff, so the fiber velocity at the root is then only small,
+//! not zero to roundoff; the bracket is still ulps wide.
+//!
+//! Cost: about 5 residual evaluations per solve on gait-like states (see
+//! `examples/equilibrium.rs`).
 
 use crate::curves::{
     active_force_length, passive_force_length_with, tendon_force_length, EPSILON, FTOE, KLIN_NUMERATOR, KTOE,
@@ -231,6 +254,7 @@ impl<'a> Problem<'a> {
 /// positive (`field: "mtu_length"`); `NoEquilibrium` when no isometric fiber
 /// length exists (unpennated muscle, muscle-tendon unit too short). The
 /// parameters are assumed valid (`MuscleParams::validate`).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
 pub fn solve(m: &Muscle, activation: f64, mtu_length: f64) -> Result<Equilibrium, ThelenError> {
     if !(0.0..=1.0).contains(&activation) {
         return Err(ThelenError::InvalidInput { field: "activation", value: activation, expected: "in [0, 1]" });
@@ -372,6 +396,8 @@ fn search(
     n: &mut u32,
 ) -> Result<f64, ThelenError> {
     let mut dx = b - a;
+    let mut reach = 1.0;
+    let mut newton_small = false;
     let mut iterations = 0u32;
     let mut steps = 0u32;
     loop {
@@ -382,9 +408,15 @@ fn search(
         }
         let step = -p.r / p.dr;
         let newton = x + step;
-        if step.abs() <= tol && (bracketed || step >= 0.0) {
-            // converged: confirm a bracket no wider than 2 tol with one probe beyond the root estimate
-            let probe = if p.r > 0.0 { newton + tol } else { newton - tol };
+        // converged when the correction is within tol, or when the Newton step that
+        // led here was below 1e-8 lM (quadratic convergence: x is exact to roundoff,
+        // and roundoff in r may keep the correction above tol)
+        let converged = step.abs() <= tol || (newton_small && step.abs() <= 1e-8 * x);
+        if converged && (bracketed || step >= 0.0) {
+            // converged: confirm a bracket no wider than 2 tol with one probe beyond the
+            // root estimate; where roundoff in r hides the sign change, probe 4x further
+            let probe = if p.r > 0.0 { newton + tol * reach } else { newton - tol * reach };
+            reach *= 4.0;
             if bracketed && (probe >= b || probe <= a) {
                 return Ok(newton);
             }
@@ -418,9 +450,11 @@ fn search(
             if newton > a && newton < b && (2.0 * p.r).abs() <= (dx_old * p.dr).abs() {
                 dx = step;
                 next = newton;
+                newton_small = step.abs() <= 1e-8 * x;
             } else {
                 dx = 0.5 * (b - a);
                 next = a + dx;
+                newton_small = false;
             }
         } else {
             // scan: r(a) > 0, p.x == a; every step <= cap unless proven root-free or monotone
@@ -435,6 +469,7 @@ fn search(
             }
             if p.dr < 0.0 && step <= cap {
                 next = newton.min(b);
+                newton_small = step <= 1e-8 * x;
             } else {
                 let mut proven = None;
                 if p.dr < 0.0 && newton < b {
