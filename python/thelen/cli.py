@@ -1,0 +1,885 @@
+"""The ``thelen`` command line (also ``python -m thelen``).
+
+Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``;
+``thelen COMMAND --help`` explains each. Every problem with the input (a
+missing or malformed file, an unknown muscle, a table without the needed
+columns, times that do not cover the requested span...) ends the run with
+one line ``thelen: error: ...`` on stderr and exit status 1 (2 for a misused
+option), and nothing is written: output files are written only once
+everything has been computed, each atomically. Set ``THELEN_TRACEBACK=1``
+to see the Python traceback instead.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import click
+import numpy as np
+
+from . import __version__
+from .errors import FileFormatError, ThelenError, UnknownMuscleError
+from .params import FIELDS, MuscleParams
+from .signal import Signal
+
+__all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
+
+# -- the bundled demo ------------------------------------------------------------------
+#: The demo muscle: gait2392's soleus_r (seed constants otherwise).
+DEMO_NAME = "soleus_r"
+DEMO_PARAMS: dict[str, float] = {
+    "max_isometric_force": 3549.0,
+    "optimal_fiber_length": 0.05,
+    "tendon_slack_length": 0.25,
+    "pennation_angle_at_optimal": 0.43633231,
+}
+#: Demo excitation, OpenSim ControlLinear nodes with use_steps=true (node i+1
+#: holds on (t_i, t_i+1]): 0.05 baseline, full on (0.1, 0.3] s, half on (0.5, 0.7] s.
+DEMO_EXCITATION_NODES = ((0.0, 0.1, 0.3, 0.5, 0.7, 1.0), (0.05, 0.05, 1.0, 0.05, 0.5, 0.05))
+#: Demo muscle-tendon length: 0.30 m - 10 mm cos(2 pi 2 t) (at rest at t = 0, so that the isometric
+#: start is steady), sampled every 10 ms, natural cubic spline.
+DEMO_MTU = {"mean": 0.30, "amplitude": 0.010, "frequency": 2.0, "samples": 101}
+
+
+def demo_inputs() -> tuple[MuscleParams, np.ndarray, Signal, Signal]:
+    """(params, output times, excitation, muscle-tendon length) of ``thelen demo``: 1 s, 1 ms output."""
+    params = MuscleParams(**DEMO_PARAMS)
+    excitation = Signal.steps(*DEMO_EXCITATION_NODES)
+    tk = np.linspace(0.0, 1.0, DEMO_MTU["samples"])
+    mtu = Signal.cubic(tk, DEMO_MTU["mean"] - DEMO_MTU["amplitude"] * np.cos(2 * np.pi * DEMO_MTU["frequency"] * tk))
+    return params, np.linspace(0.0, 1.0, 1001), excitation, mtu
+
+
+# -- errors ----------------------------------------------------------------------------------
+class CliError(click.ClickException):
+    """A problem with the input: shown as one line, exit status 1."""
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"thelen: error: {_one_line(self.message)}", err=True)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _fail(message: str) -> CliError:
+    return CliError(message)
+
+
+class _Group(click.Group):
+    """A click group whose errors are single lines (no usage dump, no traceback); commands in a newcomer's order."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(self.commands)
+
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, **extra: Any) -> Any:
+        extra.pop("standalone_mode", None)
+        try:
+            rv = super().main(args=args, prog_name=prog_name or "thelen", standalone_mode=False, **extra)
+        except click.exceptions.Abort:
+            click.echo("thelen: aborted", err=True)
+            sys.exit(1)
+        except click.exceptions.UsageError as exc:
+            cmd = exc.ctx.command_path if exc.ctx is not None else "thelen"
+            click.echo(f"thelen: error: {_one_line(exc.format_message())} (see '{cmd} --help')", err=True)
+            sys.exit(exc.exit_code)
+        except click.ClickException as exc:
+            exc.show()
+            sys.exit(exc.exit_code)
+        except (ThelenError, ValueError, OSError) as exc:
+            if os.environ.get("THELEN_TRACEBACK"):
+                raise
+            click.echo(f"thelen: error: {_one_line(_describe(exc))}", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    return str(exc) or type(exc).__name__
+
+
+# -- helpers --------------------------------------------------------------------------------------
+def _as_number(text: str) -> float | None:
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+def _check_input(path: str, what: str) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise _fail(f"{p}: no such file ({what})")
+    if p.is_dir():
+        raise _fail(f"{p}: is a directory, expected a file ({what})")
+    return p
+
+
+def _check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> Path | None:
+    """Check an output path before any work: its folder exists, its suffix is known."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise _fail(f"{p}: the {what} must end in {' or '.join(suffixes)}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise _fail(f"{p}: cannot write the {what}: folder {parent} does not exist")
+    if p.is_dir():
+        raise _fail(f"{p}: is a directory")
+    return p
+
+
+def _read_model(path: str):
+    from .io import read_osim
+
+    model = read_osim(_check_input(path, "the model"))
+    if not model.muscles:
+        others = ", ".join(f"{n} ({t})" for n, t in model.skipped[:8]) or "no forces"
+        raise _fail(f"{model.path}: the model has no Thelen2003Muscle (it has {others})")
+    return model
+
+
+def _select(model, muscles: Sequence[str]) -> list[str]:
+    names: list[str] = []
+    for item in muscles:
+        names += [m.strip() for m in item.split(",") if m.strip()]
+    if not names:
+        return model.names
+    for n in names:
+        model[n]  # UnknownMuscleError naming the model and the available muscles
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup is not None:
+        raise _fail(f"--muscle {dup!r} is given twice")
+    return names
+
+
+def _plot_module():
+    try:
+        from . import plot
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise _fail("--plot / curves need matplotlib: pip install 'thelen[plot]'") from None
+    return plot
+
+
+def _save_figure(draw: Callable[[Path, str], Any], target: Path) -> Path:
+    """Draw into a temporary file next to target (the caller moves it): nothing partial is ever visible."""
+    tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    try:
+        draw(tmp, target.suffix.lstrip(".").lower())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+class _Outputs:
+    """Files to publish together at the end of a successful run (figures drawn to temporary files first)."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[Path, Path]] = []
+
+    def figure(self, draw: Callable[[Path, str], Any], target: Path) -> None:
+        self.pending.append((_save_figure(draw, target), target))
+
+    def discard(self) -> None:
+        for tmp, _ in self.pending:
+            tmp.unlink(missing_ok=True)
+        self.pending.clear()
+
+    def publish(self) -> None:
+        for tmp, target in self.pending:
+            os.replace(tmp, target)
+        self.pending.clear()
+
+
+def _run_with_progress(work: Callable[[], Any], label: str, quiet: bool) -> tuple[Any, float]:
+    """Run work() in a thread; after a moment, show a progress line on stderr until it ends."""
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["value"] = work()
+        except BaseException as exc:  # re-raised in the calling thread
+            box["error"] = exc
+
+    start = time.perf_counter()
+    th = threading.Thread(target=target, name="thelen-simulate", daemon=True)
+    th.start()
+    th.join(1.0)
+    shown = False
+    tty = sys.stderr.isatty()
+    while th.is_alive():
+        if not quiet:
+            elapsed = time.perf_counter() - start
+            if tty:
+                click.echo(f"\r{label}... {elapsed:.0f} s", err=True, nl=False)
+            elif not shown:
+                click.echo(f"{label}...", err=True)
+            shown = True
+        th.join(0.5)
+    wall = time.perf_counter() - start
+    if shown and tty:
+        click.echo(f"\r{label}... done in {wall:.1f} s", err=True)
+    if "error" in box:
+        raise box["error"]
+    return box["value"], wall
+
+
+def _table(headers: Sequence[str], rows: Sequence[Sequence[str]], align: str | None = None) -> str:
+    """A plain-text table; align is one of 'l'/'r' per column (default: first left, others right)."""
+    align = align or "l" + "r" * (len(headers) - 1)
+    widths = [max(len(str(h)), *(len(str(r[j])) for r in rows)) if rows else len(str(h)) for j, h in enumerate(headers)]
+
+    def fmt(cells):
+        return "  ".join(str(c).ljust(w) if a == "l" else str(c).rjust(w) for c, w, a in zip(cells, widths, align)).rstrip()
+
+    return "\n".join([fmt(headers), fmt(["-" * w for w in widths]), *(fmt(r) for r in rows)])
+
+
+# -- output .sto ------------------------------------------------------------------------------
+#: The quantities written per muscle, in this order first; then the rest of SIM_OUTPUTS.
+_FIRST = ("activation", "fiber_length", "tendon_force", "fiber_velocity", "pennation_angle")
+
+
+def result_columns(result, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """The columns of ``thelen simulate``'s output: ``/forceset/NAME/QUANTITY`` per muscle and quantity."""
+    keys = list(result.keys())
+    order = [k for k in _FIRST if k in keys] + [k for k in keys if k not in _FIRST]
+    cols: dict[str, np.ndarray] = {}
+    for i, name in enumerate(names):
+        for k in order:
+            v = np.asarray(result[k])
+            cols[f"/forceset/{name}/{k}"] = v if v.ndim == 1 else v[i]
+    return cols
+
+
+def _write_result(path: Path, result, names: Sequence[str], description: str, metadata: dict[str, str]) -> None:
+    from .io import StoTable, write_sto
+
+    table = StoTable.from_columns(result.t, result_columns(result, names), name=path.stem)
+    write_sto(path, table, metadata=metadata, description=description)
+
+
+# -- the group -------------------------------------------------------------------------------------
+MAIN_HELP = """\
+thelen: the Thelen 2003 muscle model (OpenSim 2.x Thelen2003Muscle), exact and fast.
+
+Simulates muscle-tendon units driven by excitations and muscle-tendon
+lengths, reading and writing OpenSim files (.osim models, .sto tables,
+controls .xml).
+
+\b
+Start here:
+  thelen demo                      simulate a bundled soleus for 1 s, print a summary
+  thelen demo -o demo.sto --plot demo.png
+  thelen info MODEL.osim           the model's muscles and their parameters
+  thelen curves -o curves.png      the model's normalized curves (force-length...)
+  thelen equilibrium MODEL.osim --activation 0.5 --mtu-length 0.3
+  thelen simulate MODEL.osim --excitation controls.xml \\
+      --mtu-length MuscleAnalysis_Length.sto -o out.sto --plot out.png
+
+Run 'thelen COMMAND --help' for the details and more examples of a command.
+Units are SI throughout: s, m, N, rad.
+"""
+
+
+@click.group(cls=_Group, help=MAIN_HELP, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, "--version", prog_name="thelen", message="%(prog)s %(version)s")
+def main() -> None:
+    pass
+
+
+# -- demo ----------------------------------------------------------------------------------------
+@main.command(short_help="Simulate the bundled soleus for 1 s and print a summary.")
+@click.option("-o", "--output", "output", metavar="OUT.sto", help="Also write the trajectories to this .sto file.")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw excitation, activation, fiber length and tendon force.")
+@click.option("--rtol", type=float, default=1e-8, show_default=True, help="Relative tolerance of the integrator.")
+def demo(output: str | None, plot_path: str | None, rtol: float) -> None:
+    """Simulate a bundled default muscle for 1 s and print a short summary.
+
+    \b
+    The muscle is gait2392's soleus_r: max_isometric_force 3549 N,
+    optimal_fiber_length 0.05 m, tendon_slack_length 0.25 m,
+    pennation_angle_at_optimal 0.4363 rad (25 deg), the seed's constants otherwise.
+    Excitation: 0.05, with pulses to 1.0 on (0.1, 0.3] s and to 0.5 on (0.5, 0.7] s
+    (OpenSim step controls). Muscle-tendon length: 0.30 m - 10 mm cos(2 pi 2 t)
+    (a natural cubic spline through 10 ms samples). The fiber starts isometric.
+
+    \b
+    Examples:
+      thelen demo
+      thelen demo -o demo.sto --plot demo.png
+    """
+    from .simulation import simulate
+
+    out = _check_output(output, (".sto", ".mot"), "output table")
+    png = _check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
+    params, t, excitation, mtu = demo_inputs()
+    result, wall = _run_with_progress(
+        lambda: simulate(params, t, excitation, mtu, rtol=rtol, names=[DEMO_NAME]), "simulating", quiet=False
+    )
+    tf, lm, act = result.tendon_force, result.fiber_length, result.activation
+    k = int(np.argmax(tf))
+    click.echo(f"thelen demo: {DEMO_NAME} (gait2392), 1 s, rtol {rtol:g}")
+    click.echo(f"  peak tendon force   {tf[k]:8.1f} N at t = {t[k]:.3f} s  (max isometric force {params.max_isometric_force:g} N)")
+    click.echo(f"  fiber length        {lm.min() * 1e3:8.2f} .. {lm.max() * 1e3:.2f} mm  (optimal {params.optimal_fiber_length * 1e3:g} mm)")
+    click.echo(f"  activation          {act.min():8.3f} .. {act.max():.3f}")
+    st = result.stats
+    click.echo(f"  steps               {int(st['n_accepted'])} accepted, {int(st['n_rejected'])} rejected, "
+               f"{int(st['n_fev'])} evaluations, {int(st['n_events'])} events")
+    click.echo(f"  wall time           {wall * 1e3:.1f} ms")
+    outputs = _Outputs()
+    try:
+        if png is not None:
+            plot = _plot_module()
+            outputs.figure(lambda p, fmt: plot.plot_simulation(result, [DEMO_NAME], p, format=fmt,
+                                                               title="thelen demo: soleus_r, 1 s"), png)
+        if out is not None:
+            _write_result(out, result, [DEMO_NAME], "thelen demo: the bundled soleus_r", {"thelen": __version__})
+        outputs.publish()
+    finally:
+        outputs.discard()
+    for p in (out, png):
+        if p is not None:
+            click.echo(f"  wrote {p}")
+
+
+# -- info ------------------------------------------------------------------------------------------
+_SHORT = {
+    "max_isometric_force": ("F0", "N"),
+    "optimal_fiber_length": ("l0", "m"),
+    "tendon_slack_length": ("lTs", "m"),
+    "pennation_angle_at_optimal": ("alpha0", "deg"),
+    "activation_time_constant": ("tau_act", "s"),
+    "deactivation_time_constant": ("tau_deact", "s"),
+    "vmax": ("Vmax", "l0/s"),
+    "vmax0": ("Vmax0", "l0/s"),
+    "fmax_tendon_strain": ("eps0T", ""),
+    "fmax_muscle_strain": ("eps0M", ""),
+    "kshape_active": ("gamma", ""),
+    "kshape_passive": ("kPE", ""),
+    "damping": ("damping", ""),
+    "af": ("Af", ""),
+    "flen": ("Flen", ""),
+}
+
+
+def _fmt(field: str, v: float) -> str:
+    if field == "pennation_angle_at_optimal":
+        return f"{np.degrees(v):.2f}"
+    return f"{v:.6g}"
+
+
+@main.command(short_help="List a model's Thelen muscles and their parameters.")
+@click.argument("model", metavar="MODEL.osim")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate).")
+def info(model: str, muscles: Sequence[str]) -> None:
+    """Show the Thelen 2003 muscles of MODEL.osim and their parameters.
+
+    \b
+    Prints the OpenSim version that wrote the file, a table of the muscles
+    (F0 max isometric force, l0 optimal fiber length, lTs tendon slack length,
+    alpha0 pennation at optimal length, and any other parameter that differs
+    between muscles), the parameters shared by all muscles, the forces that
+    are not Thelen muscles (skipped), the properties the model does not use,
+    and the values that were not in the file (assumed defaults).
+
+    \b
+    Examples:
+      thelen info gait2392.osim
+      thelen info arm26.osim --muscle TRIlong,BIClong
+    """
+    m = _read_model(model)
+    names = _select(m, muscles)
+    params = {n: m[n] for n in names}
+    click.echo(f"{m.path}: model {m.name!r}, OpenSim document Version {m.version} ({m.opensim_version})")
+    click.echo(f"{len(m.muscles)} Thelen 2003 muscle(s)" + (f", {len(names)} shown" if len(names) != len(m.muscles) else ""))
+    varying = [f for f in FIELDS[4:] if len({float(getattr(params[n], f)) for n in names}) > 1]
+    shown = list(FIELDS[:4]) + varying
+    headers = ["muscle", "type"] + [f"{_SHORT[f][0]} ({_SHORT[f][1]})" if _SHORT[f][1] else _SHORT[f][0] for f in shown]
+    rows = [[n, m.muscle_types.get(n, "")] + [_fmt(f, float(getattr(params[n], f))) for f in shown] for n in names]
+    click.echo()
+    click.echo(_table(headers, rows, "ll" + "r" * len(shown)))
+    same = [f for f in FIELDS[4:] if f not in varying]
+    if same:
+        click.echo()
+        click.echo("Shared by " + ("all muscles" if len(names) > 1 else "the muscle") + ":")
+        p0 = params[names[0]]
+        for f in same:
+            unit = f" {_SHORT[f][1]}" if _SHORT[f][1] else ""
+            click.echo(f"  {f:28s} {_fmt(f, float(getattr(p0, f)))}{unit}  ({_SHORT[f][0]})")
+    click.echo()
+    if m.skipped:
+        click.echo(f"Skipped (not Thelen 2003 muscles, {len(m.skipped)}): " + ", ".join(f"{n} ({t})" for n, t in m.skipped))
+    else:
+        click.echo("Skipped: none (every force of the ForceSet is a Thelen 2003 muscle)")
+    click.echo("Unused properties (in the file, not part of this model):")
+    click.echo(_grouped({n: m.unused.get(n, {}) for n in names}, lambda k, v: f"{k}={v}"))
+    click.echo("Assumed defaults (not in the file; the defaults of the OpenSim version that wrote it):")
+    click.echo(_grouped({n: m.assumed.get(n, {}) for n in names}, lambda k, v: f"{k}={v:g}"))
+    inherited = {n: m.inherited.get(n, {}) for n in names}
+    if any(inherited.values()):
+        click.echo("Inherited from the model's <defaults> block:")
+        click.echo(_grouped(inherited, lambda k, v: f"{k}={v:g}"))
+
+
+def _grouped(per_muscle: dict[str, dict[str, Any]], show: Callable[[str, Any], str]) -> str:
+    """'  key=value (all 9 muscles)' lines, grouping the muscles that share an entry."""
+    groups: dict[str, list[str]] = {}
+    for name, entries in per_muscle.items():
+        for k, v in entries.items():
+            groups.setdefault(show(k, v), []).append(name)
+    if not groups:
+        return "  none"
+    n = len(per_muscle)
+    lines = []
+    for entry, who in groups.items():
+        if len(who) == n:
+            where = f"all {n} muscles" if n > 1 else "the muscle"
+        else:
+            where = ", ".join(who) if len(who) <= 4 else f"{len(who)} muscles: {', '.join(who[:4])}, ..."
+        lines.append(f"  {entry}  ({where})")
+    return "\n".join(lines)
+
+
+# -- curves ------------------------------------------------------------------------------------------
+@main.command(short_help="Plot the four normalized curves (force-length, force-velocity, tendon).")
+@click.argument("model", metavar="[MODEL.osim]", required=False)
+@click.option("--muscle", metavar="NAME", help="The muscle of MODEL whose constants to use.")
+@click.option("--activation", "activations", multiple=True, type=float, metavar="A",
+              help="Activations drawn in the active force-length and force-velocity panels (repeat; default 1, 0.5, 0.25).")
+@click.option("-o", "--output", "output", required=True, metavar="OUT.png", help="The figure to write (.png, .pdf or .svg).")
+def curves(model: str | None, muscle: str | None, activations: Sequence[float], output: str) -> None:
+    """Plot the normalized curves of the seed's Figure 1 to OUT.png.
+
+    \b
+    A 2x2 figure: (a) active force-length, (b) passive force-length,
+    (c) force-velocity, (d) tendon force-strain, all normalized (forces by the
+    max isometric force, lengths by the optimal fiber length, velocities by
+    Vmax). Without MODEL the seed's constants are used; with MODEL, those of
+    --muscle (optional when all the model's muscles share the curve constants).
+
+    \b
+    Examples:
+      thelen curves -o curves.png
+      thelen curves gait2392.osim --muscle soleus_r -o soleus_curves.png
+      thelen curves --activation 1 --activation 0.3 -o curves.pdf
+    """
+    png = _check_output(output, (".png", ".pdf", ".svg"), "figure")
+    plot = _plot_module()
+    title = None
+    if model is None:
+        if muscle is not None:
+            raise _fail("--muscle needs a MODEL.osim")
+        params = MuscleParams()
+    else:
+        m = _read_model(model)
+        if muscle is not None:
+            params = m[muscle]
+            title = f"Normalized curves of {muscle} ({m.path.name})"
+        else:
+            consts = {tuple(float(getattr(p, f)) for f in plot.CURVE_FIELDS) for p in m.muscles.values()}
+            if len(consts) > 1:
+                raise _fail(f"{m.path}: the muscles have different curve constants; choose one with --muscle "
+                            f"(have: {', '.join(m.names)})")
+            params = next(iter(m.muscles.values()))
+            title = f"Normalized curves of {m.path.name} (shared by all {len(m.muscles)} muscles)"
+    acts = tuple(activations) or (1.0, 0.5, 0.25)
+    bad = [a for a in acts if not 0 < a <= 1]
+    if bad:
+        raise _fail(f"--activation must be in (0, 1], got {bad[0]:g}")
+    outputs = _Outputs()
+    try:
+        outputs.figure(lambda p, fmt: plot.plot_curves(params, p, activations=acts, title=title, format=fmt), png)
+        outputs.publish()
+    finally:
+        outputs.discard()
+    click.echo(f"wrote {png}")
+
+
+# -- equilibrium -----------------------------------------------------------------------------------------
+@main.command(short_help="Isometric (equilibrium) fiber length per muscle.")
+@click.argument("model", metavar="MODEL.osim")
+@click.option("--activation", required=True, type=float, metavar="A", help="Activation, in [0, 1].")
+@click.option("--mtu-length", "mtu_length", required=True, metavar="FILE.sto|VALUE",
+              help="Muscle-tendon length: a value in m, or a table with a column per muscle (MuscleAnalysis Length).")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default all).")
+@click.option("-o", "--output", "output", metavar="OUT.sto", help="With a table: also write the fiber lengths as a .sto table.")
+def equilibrium(model: str, activation: float, mtu_length: str, muscles: Sequence[str], output: str | None) -> None:
+    """Print the fiber length at which each muscle is isometric (fiber velocity zero).
+
+    With --mtu-length VALUE, one fiber length per muscle (m). With a table
+    (a column per muscle, e.g. OpenSim MuscleAnalysis's *_Length.sto), a
+    table with one column per muscle at each of the table's times.
+
+    \b
+    Examples:
+      thelen equilibrium arm26.osim --activation 0.5 --mtu-length 0.3 --muscle TRIlong
+      thelen equilibrium leg.osim --activation 0.02 --mtu-length lengths.sto -o fiber_lengths.sto
+    """
+    from .simulation import equilibrium_fiber_length
+
+    m = _read_model(model)
+    names = _select(m, muscles)
+    if not 0 <= activation <= 1:
+        raise _fail(f"--activation must be in [0, 1], got {activation:g}")
+    out = _check_output(output, (".sto", ".mot"), "output table")
+    params = m.params(names)
+    value = _as_number(mtu_length)
+    if value is not None:
+        if out is not None:
+            raise _fail("-o needs a --mtu-length table (with a value the result is one number per muscle)")
+        if not value > 0:
+            raise _fail(f"--mtu-length must be > 0 m, got {value:g}")
+        lm = np.atleast_1d(_equilibrium(equilibrium_fiber_length, params, activation, value, names, None))
+        rows = [[n, f"{value:.6g}", f"{lm[i]:.9f}", f"{lm[i] / float(params.optimal_fiber_length[i]):.6f}"]
+                for i, n in enumerate(names)]
+        click.echo(f"isometric fiber length at activation {activation:g}, muscle-tendon length {value:g} m:")
+        click.echo(_table(["muscle", "mtu_length (m)", "fiber_length (m)", "fiber_length / l0"], rows))
+        return
+    from .io import write_sto
+
+    table, cols = _mtu_table(mtu_length, names)
+    lm = _equilibrium(equilibrium_fiber_length, _column_params(params), activation, cols, names, table)
+    click.echo(f"isometric fiber length (m) at activation {activation:g}, muscle-tendon lengths from {table.path}:")
+    headers = ["time (s)"] + names
+    rows = [[f"{t:.6f}"] + [f"{lm[i, j]:.9f}" for i in range(len(names))] for j, t in enumerate(table.time)]
+    click.echo(_table(headers, rows, "r" * len(headers)))
+    if out is not None:
+        write_sto(out, (table.time, {f"/forceset/{n}/fiber_length": lm[i] for i, n in enumerate(names)}),
+                  metadata={"thelen": __version__, "activation": f"{activation:.17g}"})
+        click.echo(f"wrote {out}")
+
+
+def _column_params(params: MuscleParams) -> MuscleParams:
+    """(N,) params as (N, 1), to broadcast against (N, T) lengths."""
+    return MuscleParams(**{k: np.asarray(v)[:, None] for k, v in params.arrays().items()})
+
+
+def _equilibrium(fn, params, activation, mtu, names, table):
+    from .errors import EquilibriumError
+
+    try:
+        return fn(params, activation, mtu)
+    except EquilibriumError as exc:
+        where = f"{table.path}: " if table is not None else ""
+        raise _fail(f"{where}{_name_index(str(exc), names)}") from None
+
+
+def _name_index(message: str, names: Sequence[str]) -> str:
+    """Replace a leading 'at index (i, ...)' muscle index in a core message by the muscle's name, where it is clear."""
+    import re
+
+    mt = re.search(r"at index \((\d+)", message) or re.search(r"at index (\d+)", message)
+    if mt and int(mt.group(1)) < len(names):
+        return f"muscle {names[int(mt.group(1))]!r}: {message}"
+    return message
+
+
+def _mtu_table(path: str, names: Sequence[str]):
+    """(table, (N, T) lengths) from a muscle-tendon length table with a column per muscle."""
+    from .io import read_sto
+
+    table = read_sto(_check_input(path, "the muscle-tendon lengths"))
+    cols = []
+    for n in names:
+        try:
+            label = table.muscle_label(n)
+        except FileFormatError as first:
+            try:
+                label = table.muscle_label(n, "length")
+            except FileFormatError:
+                raise first from None
+        cols.append(table.data[:, table.labels.index(label)])
+    arr = np.array(cols)
+    if table.time.size < 2:
+        raise _fail(f"{table.path}: needs at least 2 rows, has {table.time.size}")
+    bad = ~np.isfinite(arr) | (arr <= 0)
+    if bad.any():
+        i, j = (int(x) for x in np.argwhere(bad)[0])
+        raise _fail(f"{table.path}: muscle-tendon length of {names[i]!r} at t = {table.time[j]:g} s is {arr[i, j]!r} (must be > 0 m)")
+    if table.in_degrees:
+        pass  # lengths are not angles; inDegrees only concerns rotational coordinates
+    return table, arr
+
+
+# -- simulate ---------------------------------------------------------------------------------------------
+def _excitation(spec: str, names: Sequence[str]) -> tuple[Signal, Path | None, np.ndarray | None]:
+    """(excitation Signal with an (N, K) muscle axis or a constant, its file, its natural times)."""
+    value = _as_number(spec)
+    if value is not None:
+        if not 0 <= value <= 1:
+            raise _fail(f"--excitation must be in [0, 1], got {value:g}")
+        return Signal.constant(value), None, None
+    p = _check_input(spec, "the excitations")
+    if p.suffix.lower() == ".xml":
+        from .io import controls_for, read_controls
+
+        controls = read_controls(p)
+        sigs = []
+        for n in names:
+            try:
+                sigs.append(controls_for(controls, n))
+            except UnknownMuscleError as exc:
+                raise _fail(f"{p}: {exc}") from None
+        return _stack_controls(p, sigs, names), p, None
+    from .io import read_sto
+
+    table = read_sto(p)
+    cols = np.array([table.muscle_column(n, "excitation") for n in names])
+    if table.time.size < 2:
+        raise _fail(f"{p}: needs at least 2 rows, has {table.time.size}")
+    _check_unit_range(p, cols, names, table.time)
+    return Signal.linear(table.time, cols), p, table.time
+
+
+def _check_unit_range(p: Path, values: np.ndarray, names: Sequence[str], times: np.ndarray | None) -> None:
+    bad = ~np.isfinite(values) | (values < 0) | (values > 1)
+    if bad.any():
+        idx = np.argwhere(bad)[0]
+        i = int(idx[0])
+        at = f" at t = {times[int(idx[1])]:g} s" if times is not None and values.ndim == 2 else ""
+        raise _fail(f"{p}: excitation of {names[i]!r}{at} is {values[tuple(idx)]!r}, must be in [0, 1]")
+
+
+def _stack_controls(p: Path, sigs: list[Signal], names: Sequence[str]) -> Signal:
+    """One Signal with a muscle axis from per-muscle ControlLinear signals."""
+    kinds = {s.kind for s in sigs if s.kind != "constant"}
+    if not kinds:
+        vals = np.array([float(s.values) for s in sigs])
+        _check_unit_range(p, vals, names, None)
+        return Signal.constant(vals)
+    if len(kinds) > 1:
+        steps = [n for n, s in zip(names, sigs) if s.kind == "steps"]
+        linear = [n for n, s in zip(names, sigs) if s.kind == "linear"]
+        raise _fail(f"{p}: the controls mix use_steps=true ({', '.join(steps[:3])}) and use_steps=false "
+                    f"({', '.join(linear[:3])}); simulate these muscles in separate runs")
+    kind = kinds.pop()
+    ref = next(s for s in sigs if s.kind != "constant")
+    if all(s.kind == "constant" or (s.times.size == ref.times.size and np.array_equal(s.times, ref.times)) for s in sigs):
+        times = ref.times
+    else:
+        # different nodes: re-express every control on the union of the nodes, inside the common span
+        lo = max(s.span[0] for s in sigs if s.kind != "constant")
+        hi = min(s.span[1] for s in sigs if s.kind != "constant")
+        if not hi > lo:
+            raise _fail(f"{p}: the controls of the muscles have no common time span")
+        times = np.unique(np.concatenate([s.times for s in sigs if s.kind != "constant"]))
+        times = times[(times >= lo) & (times <= hi)]
+    rows = []
+    for s in sigs:
+        if s.kind == "constant":
+            rows.append(np.full(times.size, float(s.values)))
+        else:
+            rows.append(np.asarray(s(times)))  # exact for linear; for steps, node j's value on (t_j-1, t_j]
+    vals = np.array(rows)
+    _check_unit_range(p, vals, names, times)
+    return (Signal.steps if kind == "steps" else Signal.linear)(times, vals)
+
+
+def _initial_state(path: str, names: Sequence[str], t0: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """Activation and fiber length per muscle at t0 from a states table (exact row, else linear interpolation)."""
+    from .io import read_sto
+
+    table = read_sto(_check_input(path, "the initial states"))
+    a = np.array([table.muscle_column(n, "activation") for n in names])
+    lm = np.array([table.muscle_column(n, "fiber_length") for n in names])
+    t = table.time
+    tol = 1e-9 * max(1.0, abs(t0))
+    if not (t[0] - tol <= t0 <= t[-1] + tol):
+        raise _fail(f"{table.path}: its times [{t[0]:g}, {t[-1]:g}] s do not include the start time t0 = {t0:g} s")
+    k = int(np.argmin(np.abs(t - t0)))
+    if abs(t[k] - t0) <= tol:
+        a0, l0 = a[:, k], lm[:, k]
+        how = f"row t = {t[k]:.9g} s of {table.path}"
+    else:
+        j = int(np.searchsorted(t, t0)) - 1
+        w = (t0 - t[j]) / (t[j + 1] - t[j])
+        a0 = (1 - w) * a[:, j] + w * a[:, j + 1]
+        l0 = (1 - w) * lm[:, j] + w * lm[:, j + 1]
+        how = f"{table.path}, interpolated linearly between rows t = {t[j]:.9g} and {t[j + 1]:.9g} s"
+    for i, n in enumerate(names):
+        if not (np.isfinite(a0[i]) and 0 <= a0[i] <= 1):
+            raise _fail(f"{table.path}: activation of {n!r} at t0 = {t0:g} s is {a0[i]!r}, must be in [0, 1]")
+        if not (np.isfinite(l0[i]) and l0[i] > 0):
+            raise _fail(f"{table.path}: fiber length of {n!r} at t0 = {t0:g} s is {l0[i]!r}, must be > 0 m")
+    return a0, l0, how
+
+
+def _output_times(t0: float, t1: float, dt: float | None, natural: np.ndarray | None) -> np.ndarray:
+    if dt is not None:
+        if not dt > 0:
+            raise _fail(f"--dt must be > 0, got {dt:g}")
+        n = int(np.floor((t1 - t0) / dt * (1 + 1e-12) + 1e-9))
+        t = t0 + dt * np.arange(n + 1)
+        if t1 - t[-1] > 1e-9 * max(dt, 1e-300):
+            t = np.append(t, t1)
+        else:
+            t[-1] = t1
+        return t
+    if natural is None:
+        natural = np.linspace(t0, t1, int(round((t1 - t0) / 1e-3)) + 1)  # 1 ms
+    inside = natural[(natural > t0) & (natural < t1)]
+    return np.concatenate([[t0], inside, [t1]])
+
+
+SIMULATE_HELP = """\
+Simulate the muscles of MODEL.osim and write their trajectories to OUT.sto.
+
+\b
+Inputs, per muscle (all muscles run as one parallel batch):
+  --excitation   a controls file: OpenSim ControlSet .xml (CMC's *_controls.xml;
+                 use_steps=true is a step function, node i+1's value on
+                 (t_i, t_i+1]; otherwise linear) or a .sto table with a column
+                 per muscle ('NAME' or 'NAME.excitation'), interpolated linearly;
+                 or one VALUE in [0, 1] for all muscles.
+  --mtu-length   a .sto table with a column per muscle (as OpenSim's MuscleAnalysis
+                 writes *_Length.sto), interpolated by a natural cubic spline
+                 (its derivative is the lengthening speed); or one VALUE in m.
+  --initial-state  a states .sto ('NAME.activation' and 'NAME.fiber_length', or
+                 4.x '/forceset/NAME/activation', '/forceset/NAME/fiber_length'):
+                 the row at t0, or, when t0 falls between two rows, their linear
+                 interpolation (a note says so). Without it: activation = the
+                 excitation at t0, fiber length = the isometric equilibrium.
+
+\b
+Times: t0 and t1 default to the span that all the input files cover (with
+only VALUEs: 0 and 1 s); the files must cover [t0, t1]. Output times: those
+of the --mtu-length table inside [t0, t1], plus t0 and t1 (with a VALUE: the
+excitation file's times; with VALUEs only: every 1 ms); --dt gives a uniform
+grid t0, t0+dt, ... instead (t1 is always included).
+
+\b
+Output: a Storage .sto with, per muscle, '/forceset/NAME/activation',
+'/forceset/NAME/fiber_length', '/forceset/NAME/tendon_force',
+'/forceset/NAME/fiber_velocity', '/forceset/NAME/pennation_angle' and the
+other quantities of the model (excitation, mtu_length, mtu_speed,
+norm_fiber_length, tendon_strain, ..., SI units). Written only after a
+successful run (atomically); --plot draws excitation, activation, fiber
+length and tendon force.
+
+\b
+Examples:
+  thelen simulate leg.osim --excitation leg_controls.xml \\
+      --mtu-length leg_MuscleAnalysis_Length.sto --initial-state leg_states.sto \\
+      -o out.sto --plot out.png
+  thelen simulate arm26.osim --muscle TRIlong --excitation 0.5 --mtu-length 0.3 \\
+      --t1 0.5 --dt 0.001 -o triceps.sto
+"""
+
+
+@main.command(help=SIMULATE_HELP, short_help="Simulate a model's muscles from excitations and muscle-tendon lengths.")
+@click.argument("model", metavar="MODEL.osim")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default: all Thelen muscles).")
+@click.option("--excitation", required=True, metavar="FILE.xml|FILE.sto|VALUE", help="Excitations (see above).")
+@click.option("--mtu-length", "mtu_length", required=True, metavar="FILE.sto|VALUE", help="Muscle-tendon lengths, m (see above).")
+@click.option("--initial-state", "initial_state", metavar="STATES.sto", help="Initial activation and fiber length at t0 (see above).")
+@click.option("--t0", type=float, help="Start time, s.")
+@click.option("--t1", type=float, help="End time, s.")
+@click.option("--dt", type=float, help="Uniform output interval, s (default: the --mtu-length table's times).")
+@click.option("--rtol", type=float, default=1e-8, show_default=True, help="Relative tolerance of the integrator.")
+@click.option("--threads", type=int, help="Worker threads (default: all cores).")
+@click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The trajectories (Storage .sto).")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw a figure (.png, .pdf or .svg).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary and no progress line.")
+def simulate(model, muscles, excitation, mtu_length, initial_state, t0, t1, dt, rtol, threads, output, plot_path, quiet):
+    from .simulation import simulate as run_simulation
+
+    out = _check_output(output, (".sto", ".mot"), "output table")
+    png = _check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
+    if png is not None:
+        _plot_module()
+    m = _read_model(model)
+    names = _select(m, muscles)
+    params = m.params(names)
+    n = len(names)
+
+    exc, exc_path, exc_times = _excitation(excitation, names)
+    if exc_path is not None and exc_times is None and exc.times is not None:
+        exc_times = exc.times
+    value = _as_number(mtu_length)
+    if value is not None:
+        if not value > 0:
+            raise _fail(f"--mtu-length must be > 0 m, got {value:g}")
+        mtu, mtu_path, mtu_times = Signal.constant(value), None, None
+    else:
+        table, cols = _mtu_table(mtu_length, names)
+        mtu, mtu_path, mtu_times = Signal.cubic(table.time, cols), table.path, table.time
+
+    spans = [(p, s.span) for p, s in ((exc_path, exc), (mtu_path, mtu)) if s.times is not None]
+    lo = max((sp[0] for _, sp in spans), default=0.0)
+    hi = min((sp[1] for _, sp in spans), default=1.0 if t0 is None else t0 + 1.0)
+    t0 = lo if t0 is None else t0
+    t1 = hi if t1 is None else t1
+    if not t1 > t0:
+        raise _fail(f"the end time t1 = {t1:g} s must be after the start time t0 = {t0:g} s")
+    for p, (a, b) in spans:
+        if t0 < a or t1 > b:
+            raise _fail(f"{p}: its times [{a:g}, {b:g}] s do not cover the requested span [{t0:g}, {t1:g}] s")
+    t = _output_times(t0, t1, dt, mtu_times if mtu_times is not None else exc_times)
+
+    a0 = l0 = None
+    how = "activation = excitation at t0, fiber length = isometric equilibrium"
+    if initial_state is not None:
+        a0, l0, how = _initial_state(initial_state, names, t0)
+        if "interpolated" in how and not quiet:
+            click.echo(f"thelen: note: t0 = {t0:g} s is not a row of {initial_state}; initial state {how.split(', ', 1)[1]}", err=True)
+    else:
+        from .errors import EquilibriumError
+        from .simulation import equilibrium_fiber_length
+
+        u0 = np.broadcast_to(np.asarray(exc(t0), dtype=float), (n,))
+        lmt0 = np.broadcast_to(np.asarray(mtu(t0), dtype=float), (n,))
+        try:
+            l0 = np.asarray(equilibrium_fiber_length(params, u0, lmt0), dtype=float)
+        except EquilibriumError as exc_:
+            raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(str(exc_), names)}") from None
+        a0 = np.array(u0, dtype=float)
+
+    label = f"simulating {n} muscle{'s' if n != 1 else ''} over [{t0:g}, {t1:g}] s"
+    result, wall = _run_with_progress(
+        lambda: run_simulation(params, t, exc, mtu, a0, l0, rtol=rtol, threads=threads, names=names), label, quiet
+    )
+
+    outputs = _Outputs()
+    try:
+        if png is not None:
+            plot = _plot_module()
+            outputs.figure(lambda p, fmt: plot.plot_simulation(result, names, p, format=fmt,
+                                                               title=f"{m.path.name}: {n} muscle{'s' if n != 1 else ''}"), png)
+        desc = [f"thelen {__version__} simulate {m.path.name}"]
+        meta = {
+            "thelen": __version__,
+            "model": str(m.path),
+            "excitation": str(exc_path) if exc_path is not None else excitation,
+            "mtu_length": str(mtu_path) if mtu_path is not None else mtu_length,
+            "initial_state": how,
+            "rtol": f"{rtol:g}",
+        }
+        meta = {k: v.replace("\n", " ") for k, v in meta.items()}
+        _write_result(out, result, names, desc[0], meta)
+        outputs.publish()
+    finally:
+        outputs.discard()
+
+    if not quiet:
+        st = result.stats
+        click.echo(f"simulated {n} muscle(s) of {m.path.name} over [{t0:g}, {t1:g}] s, {t.size} output times, "
+                   f"{int(np.sum(st['n_accepted']))} steps, {wall:.3f} s wall")
+        tf = np.atleast_2d(result.tendon_force)
+        lm = np.atleast_2d(result.fiber_length)
+        act = np.atleast_2d(result.activation)
+        rows = [[nm, f"{tf[i].max():.1f}", f"{lm[i].min() * 1e3:.2f} .. {lm[i].max() * 1e3:.2f}",
+                 f"{act[i].min():.3f} .. {act[i].max():.3f}"] for i, nm in enumerate(names)]
+        click.echo(_table(["muscle", "peak tendon force (N)", "fiber length (mm)", "activation"], rows))
+        click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))
