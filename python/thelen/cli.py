@@ -695,7 +695,7 @@ def _initial_state(path: str, names: Sequence[str], t0: float) -> tuple[np.ndarr
     a = np.array([table.muscle_column(n, "activation") for n in names])
     lm = np.array([table.muscle_column(n, "fiber_length") for n in names])
     t = table.time
-    tol = 1e-9 * max(1.0, abs(t0))
+    tol = TIME_TOL
     if not (t[0] - tol <= t0 <= t[-1] + tol):
         raise _fail(f"{table.path}: its times [{t[0]:g}, {t[-1]:g}] s do not include the start time t0 = {t0:g} s")
     k = int(np.argmin(np.abs(t - t0)))
@@ -716,6 +716,47 @@ def _initial_state(path: str, names: Sequence[str], t0: float) -> tuple[np.ndarr
     return a0, l0, how
 
 
+#: Times closer than this (s) are the same time: OpenSim writes 8 decimals by default, and the same
+#: instant appears as 0.83 in one file and 0.83000000000000007 in another.
+TIME_TOL = 1e-8
+
+
+def _snap(t: float, natural: np.ndarray | None) -> float:
+    """t, or the time of ``natural`` within TIME_TOL of it."""
+    if natural is not None and natural.size:
+        k = int(np.argmin(np.abs(natural - t)))
+        if abs(natural[k] - t) <= TIME_TOL:
+            return float(natural[k])
+    return t
+
+
+def _span(t0: float | None, t1: float | None, inputs: list[tuple[Path, Signal]], natural: np.ndarray | None) -> tuple[float, float]:
+    """The simulated span: [t0, t1] as given, else the span all the input files cover; checked against each file."""
+    lo = max((sig.span[0] for _, sig in inputs), default=0.0)
+    hi = min((sig.span[1] for _, sig in inputs), default=None)
+    t0 = _snap(lo if t0 is None else t0, natural)
+    if hi is None:
+        hi = 1.0 if t0 == 0.0 else t0 + 1.0
+    t1 = _snap(hi if t1 is None else t1, natural)
+    if not t1 > t0:
+        raise _fail(f"the end time t1 = {t1:g} s must be after the start time t0 = {t0:g} s")
+    for p, sig in inputs:
+        a, b = sig.span
+        if t0 < a - TIME_TOL or t1 > b + TIME_TOL:
+            raise _fail(f"{p}: its times [{a:.10g}, {b:.10g}] s do not cover the requested span [{t0:.10g}, {t1:.10g}] s")
+    return t0, t1
+
+
+def _cover(sig: Signal, t0: float, t1: float) -> Signal:
+    """The signal, its first/last knot moved onto t0/t1 when it misses them by at most TIME_TOL."""
+    if sig.times is None or (sig.times[0] <= t0 and sig.times[-1] >= t1):
+        return sig
+    times = sig.times.copy()
+    times[0] = min(times[0], t0)
+    times[-1] = max(times[-1], t1)
+    return getattr(Signal, sig.kind)(times, sig.values)
+
+
 def _output_times(t0: float, t1: float, dt: float | None, natural: np.ndarray | None) -> np.ndarray:
     if dt is not None:
         if not dt > 0:
@@ -729,7 +770,7 @@ def _output_times(t0: float, t1: float, dt: float | None, natural: np.ndarray | 
         return t
     if natural is None:
         natural = np.linspace(t0, t1, int(round((t1 - t0) / 1e-3)) + 1)  # 1 ms
-    inside = natural[(natural > t0) & (natural < t1)]
+    inside = natural[(natural > t0 + TIME_TOL) & (natural < t1 - TIME_TOL)]
     return np.concatenate([[t0], inside, [t1]])
 
 
@@ -816,17 +857,10 @@ def simulate(model, muscles, excitation, mtu_length, initial_state, t0, t1, dt, 
         table, cols = _mtu_table(mtu_length, names)
         mtu, mtu_path, mtu_times = Signal.cubic(table.time, cols), table.path, table.time
 
-    spans = [(p, s.span) for p, s in ((exc_path, exc), (mtu_path, mtu)) if s.times is not None]
-    lo = max((sp[0] for _, sp in spans), default=0.0)
-    hi = min((sp[1] for _, sp in spans), default=1.0 if t0 is None else t0 + 1.0)
-    t0 = lo if t0 is None else t0
-    t1 = hi if t1 is None else t1
-    if not t1 > t0:
-        raise _fail(f"the end time t1 = {t1:g} s must be after the start time t0 = {t0:g} s")
-    for p, (a, b) in spans:
-        if t0 < a or t1 > b:
-            raise _fail(f"{p}: its times [{a:g}, {b:g}] s do not cover the requested span [{t0:g}, {t1:g}] s")
-    t = _output_times(t0, t1, dt, mtu_times if mtu_times is not None else exc_times)
+    natural = mtu_times if mtu_times is not None else exc_times
+    t0, t1 = _span(t0, t1, [(p, sig) for p, sig in ((exc_path, exc), (mtu_path, mtu)) if sig.times is not None], natural)
+    exc, mtu = _cover(exc, t0, t1), _cover(mtu, t0, t1)
+    t = _output_times(t0, t1, dt, natural)
 
     a0 = l0 = None
     how = "activation = excitation at t0, fiber length = isometric equilibrium"

@@ -183,7 +183,7 @@ def plot_simulation(
     for i, name in enumerate(names):
         c = cmap(i % 10)
         ls = styles[(i // 10) % len(styles)]
-        axs[0].plot(t, exc[i], color=c, lw=1.0, ls="--", alpha=0.8)
+        axs[0].plot(t, exc[i], color=c, lw=1.0 if n <= 3 else 0.8, ls="--", alpha=0.8 if n <= 3 else 0.55)
         axs[0].plot(t, act[i], color=c, lw=1.8, ls=ls, label=name)
         axs[1].plot(t, lm[i] * mm, color=c, lw=1.8, ls=ls, label=name)
         axs[2].plot(t, ft[i], color=c, lw=1.8, ls=ls, label=name)
