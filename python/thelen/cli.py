@@ -614,13 +614,43 @@ def _mtu_table(path: str, names: Sequence[str]):
 
 
 # -- simulate ---------------------------------------------------------------------------------------------
-def _excitation(spec: str, names: Sequence[str]) -> tuple[Signal, Path | None, np.ndarray | None]:
-    """(excitation Signal with an (N, K) muscle axis or a constant, its file, its natural times)."""
+def _merge(parts, t: np.ndarray, names: Sequence[str]):
+    """One SimulationResult from the results of groups of muscles (in the muscles' order)."""
+    from .simulation import SimulationResult
+
+    if len(parts) == 1:
+        return parts[0][1]
+    n = len(names)
+    first = parts[0][1]
+    data = {k: np.empty((n, t.size)) for k in first.keys()}
+    stats = {k: np.zeros(n, dtype=np.int64) for k in first.stats}
+    status = [""] * n
+    for idx, r in parts:
+        for k in data:
+            data[k][idx] = r[k]
+        for k in stats:
+            stats[k][idx] = r.stats[k]
+        for j, i in enumerate(idx):
+            status[i] = r.status[j]
+    return SimulationResult(t, data, stats, status, False, list(names))
+
+
+Groups = list  # [(muscle indices, excitation Signal of those muscles)]
+
+
+def _excitation(spec: str, names: Sequence[str]) -> tuple[Groups, Path | None, np.ndarray | None]:
+    """(groups of muscles with their excitation Signal, the file, its times (a .sto table's)).
+
+    One group (all muscles, one Signal with an (N, K) muscle axis or a
+    constant) unless a ControlSet mixes step and linear controls: then one
+    group per kind, each simulated as its own batch.
+    """
+    every = np.arange(len(names))
     value = _as_number(spec)
     if value is not None:
         if not 0 <= value <= 1:
             raise _fail(f"--excitation must be in [0, 1], got {value:g}")
-        return Signal.constant(value), None, None
+        return [(every, Signal.constant(value))], None, None
     p = _check_input(spec, "the excitations")
     if p.suffix.lower() == ".xml":
         from .io import controls_for, read_controls
@@ -632,7 +662,14 @@ def _excitation(spec: str, names: Sequence[str]) -> tuple[Signal, Path | None, n
                 sigs.append(controls_for(controls, n))
             except UnknownMuscleError as exc:
                 raise _fail(f"{p}: {exc}") from None
-        return _stack_controls(p, sigs, names), p, None
+        kinds = {sg.kind for sg in sigs if sg.kind != "constant"}
+        if len(kinds) <= 1:
+            return [(every, _stack_controls(p, sigs, names))], p, None
+        groups = []
+        for kind in sorted(kinds):  # constants join the first group
+            idx = np.array([i for i, sg in enumerate(sigs) if sg.kind == kind or (sg.kind == "constant" and not groups)])
+            groups.append((idx, _stack_controls(p, [sigs[i] for i in idx], [names[i] for i in idx])))
+        return groups, p, None
     from .io import read_sto
 
     table = read_sto(p)
@@ -640,7 +677,7 @@ def _excitation(spec: str, names: Sequence[str]) -> tuple[Signal, Path | None, n
     if table.time.size < 2:
         raise _fail(f"{p}: needs at least 2 rows, has {table.time.size}")
     _check_unit_range(p, cols, names, table.time)
-    return Signal.linear(table.time, cols), p, table.time
+    return [(every, Signal.linear(table.time, cols))], p, table.time
 
 
 def _check_unit_range(p: Path, values: np.ndarray, names: Sequence[str], times: np.ndarray | None) -> None:
@@ -659,12 +696,7 @@ def _stack_controls(p: Path, sigs: list[Signal], names: Sequence[str]) -> Signal
         vals = np.array([float(s.values) for s in sigs])
         _check_unit_range(p, vals, names, None)
         return Signal.constant(vals)
-    if len(kinds) > 1:
-        steps = [n for n, s in zip(names, sigs) if s.kind == "steps"]
-        linear = [n for n, s in zip(names, sigs) if s.kind == "linear"]
-        raise _fail(f"{p}: the controls mix use_steps=true ({', '.join(steps[:3])}) and use_steps=false "
-                    f"({', '.join(linear[:3])}); simulate these muscles in separate runs")
-    kind = kinds.pop()
+    kind = kinds.pop()  # one kind: _excitation splits mixed ControlSets
     ref = next(s for s in sigs if s.kind != "constant")
     if all(s.kind == "constant" or (s.times.size == ref.times.size and np.array_equal(s.times, ref.times)) for s in sigs):
         times = ref.times
@@ -796,9 +828,9 @@ Inputs, per muscle (all muscles run as one parallel batch):
 \b
 Times: t0 and t1 default to the span that all the input files cover (with
 only VALUEs: 0 and 1 s); the files must cover [t0, t1]. Output times: those
-of the --mtu-length table inside [t0, t1], plus t0 and t1 (with a VALUE: the
-excitation file's times; with VALUEs only: every 1 ms); --dt gives a uniform
-grid t0, t0+dt, ... instead (t1 is always included).
+of the --mtu-length table inside [t0, t1], plus t0 and t1 (with a VALUE: every
+1 ms); --dt gives a uniform grid t0, t0+dt, ... instead (t1 is always
+included). Times that differ by less than 1e-8 s count as the same time.
 
 \b
 Output: a Storage .sto with, per muscle, '/forceset/NAME/activation',
@@ -845,24 +877,27 @@ def simulate(model, muscles, excitation, mtu_length, initial_state, t0, t1, dt, 
     params = m.params(names)
     n = len(names)
 
-    exc, exc_path, exc_times = _excitation(excitation, names)
-    if exc_path is not None and exc_times is None and exc.times is not None:
-        exc_times = exc.times
+    groups, exc_path, exc_times = _excitation(excitation, names)
     value = _as_number(mtu_length)
     if value is not None:
         if not value > 0:
             raise _fail(f"--mtu-length must be > 0 m, got {value:g}")
-        mtu, mtu_path, mtu_times = Signal.constant(value), None, None
+        mtu_path, mtu_times = None, None
+        mtu_of = lambda idx: Signal.constant(value)  # noqa: E731
     else:
         table, cols = _mtu_table(mtu_length, names)
-        mtu, mtu_path, mtu_times = Signal.cubic(table.time, cols), table.path, table.time
+        mtu_path, mtu_times = table.path, table.time
+        mtu_of = lambda idx: Signal.cubic(table.time, cols[idx])  # noqa: E731
+    mtu_all = mtu_of(np.arange(n))
 
-    natural = mtu_times if mtu_times is not None else exc_times
-    t0, t1 = _span(t0, t1, [(p, sig) for p, sig in ((exc_path, exc), (mtu_path, mtu)) if sig.times is not None], natural)
-    exc, mtu = _cover(exc, t0, t1), _cover(mtu, t0, t1)
+    natural = mtu_times  # the default output times (else a 1 ms grid)
+    inputs = [(exc_path, sig) for _, sig in groups if sig.times is not None]
+    if mtu_all.times is not None:
+        inputs.append((mtu_path, mtu_all))
+    t0, t1 = _span(t0, t1, inputs, natural)
+    groups = [(idx, _cover(sig, t0, t1), _cover(mtu_of(idx), t0, t1)) for idx, sig in groups]
     t = _output_times(t0, t1, dt, natural)
 
-    a0 = l0 = None
     how = "activation = excitation at t0, fiber length = isometric equilibrium"
     if initial_state is not None:
         a0, l0, how = _initial_state(initial_state, names, t0)
@@ -872,18 +907,23 @@ def simulate(model, muscles, excitation, mtu_length, initial_state, t0, t1, dt, 
         from .errors import EquilibriumError
         from .simulation import equilibrium_fiber_length
 
-        u0 = np.broadcast_to(np.asarray(exc(t0), dtype=float), (n,))
-        lmt0 = np.broadcast_to(np.asarray(mtu(t0), dtype=float), (n,))
+        a0 = np.empty(n)
+        lmt0 = np.empty(n)
+        for idx, sig, mt in groups:
+            a0[idx] = np.broadcast_to(np.asarray(sig(t0), dtype=float), (idx.size,))
+            lmt0[idx] = np.broadcast_to(np.asarray(mt(t0), dtype=float), (idx.size,))
         try:
-            l0 = np.asarray(equilibrium_fiber_length(params, u0, lmt0), dtype=float)
+            l0 = np.asarray(equilibrium_fiber_length(params, a0, lmt0), dtype=float)
         except EquilibriumError as exc_:
             raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(str(exc_), names)}") from None
-        a0 = np.array(u0, dtype=float)
+
+    def work():
+        parts = [(idx, run_simulation(params[idx], t, sig, mt, a0[idx], l0[idx], rtol=rtol, threads=threads,
+                                      names=[names[i] for i in idx])) for idx, sig, mt in groups]
+        return _merge(parts, t, names)
 
     label = f"simulating {n} muscle{'s' if n != 1 else ''} over [{t0:g}, {t1:g}] s"
-    result, wall = _run_with_progress(
-        lambda: run_simulation(params, t, exc, mtu, a0, l0, rtol=rtol, threads=threads, names=names), label, quiet
-    )
+    result, wall = _run_with_progress(work, label, quiet)
 
     outputs = _Outputs()
     try:
