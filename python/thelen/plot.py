@@ -101,7 +101,7 @@ def plot_curves(
     ax.axvline(1 + p.fmax_muscle_strain, color="0.7", lw=0.8, ls=":")
     ax.annotate(f"1 + $\\varepsilon_0^M$ = {1 + p.fmax_muscle_strain:g}", (1 + p.fmax_muscle_strain, 1.9),
                 xytext=(-4, 0), textcoords="offset points", fontsize=8, color="0.4", ha="right", va="top")
-    ax.set(xlabel="fiber length / optimal fiber length", ylabel="passive force / max isometric force",
+    ax.set(xlabel="fiber length / optimal fiber length", ylabel="fiber force / max isometric force",
            title="(b) Passive force-length", xlim=(lm[0], lm[-1]), ylim=(0, 2.0))
     ax.legend(loc="upper left", fontsize=9)
 
@@ -137,7 +137,7 @@ def plot_curves(
     seed = all(float(getattr(p, k)) == DEFAULTS[k] for k in CURVE_FIELDS)
     consts = ", ".join(f"{k}={float(getattr(p, k)):g}" for k in CURVE_FIELDS)
     fig.suptitle(title or ("Thelen 2003 normalized curves" + (" (the seed's constants)" if seed else "")), fontsize=13)
-    fig.text(0.5, -0.01, consts, ha="center", va="top", fontsize=8, color="0.35")
+    fig.supxlabel(consts, fontsize=8, color="0.35")
     _save(fig, path, format)
     return fig
 
