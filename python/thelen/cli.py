@@ -81,7 +81,7 @@ class _Group(click.Group):
     def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, **extra: Any) -> Any:
         extra.pop("standalone_mode", None)
         try:
-            rv = super().main(args=args, prog_name=prog_name or "thelen", standalone_mode=False, **extra)
+            rv = super().main(args=args, prog_name="thelen", standalone_mode=False, **extra)
         except click.exceptions.Abort:
             click.echo("thelen: aborted", err=True)
             sys.exit(1)
