@@ -57,7 +57,8 @@ Part 3 -- a batch of 1,000 muscles (the 92 of gait2392, cycled, with every
     its own sinusoidal length around an operating point (lMT = lTs (1 +
     strain) + l0 cos(alpha0) (0.9..1.1) + sine, natural cubic spline on a
     shared 20 ms grid). thelen on the whole batch (threads=1, all cores),
-    OpenSim on a subset (one model each, scaled to 1,000). Also the 92
+    OpenSim on a subset (one model each; per muscle the faster of a run
+    sampled at the 101 outputs and one asked for t = 1 s only; mean scaled to 1,000). Also the 92
     unperturbed gait2392 muscles. Errors against thelen at rtol 1e-12 on the
     OpenSim subset.
 
@@ -214,15 +215,23 @@ def errors(params_row, ref, lm, ft):
 # ---------------------------------------------------------------------------
 @contextlib.contextmanager
 def thelen4x():
-    """Make the harness build OpenSim's 4.x ``Thelen2003Muscle`` (no Vmax0/damping; Vmax = max_contraction_velocity)."""
+    """Make the harness build OpenSim's 4.x ``Thelen2003Muscle`` (no Vmax0/damping; Vmax = max_contraction_velocity;
+    min_control 0.01 = its minimum_activation; the inputs of (1) never go below 0.01)."""
     old_cls, old_props = H.MUSCLE_CLASS, dict(H.PROPERTY_NAMES)
     H.MUSCLE_CLASS = "Thelen2003Muscle"
     H.PROPERTY_NAMES.clear()
     H.PROPERTY_NAMES.update({k: v for k, v in old_props.items() if k not in ("vmax", "vmax0", "damping")})
     H.PROPERTY_NAMES["vmax"] = "max_contraction_velocity"
+    old_set = H._set_double
+
+    def set_double(obj, name, value):  # the 4.x class needs min_control >= minimum_activation (0.01)
+        old_set(obj, name, max(value, 0.01) if name == "min_control" else value)
+
+    H._set_double = set_double
     try:
         yield
     finally:
+        H._set_double = old_set
         H.MUSCLE_CLASS = old_cls
         H.PROPERTY_NAMES.clear()
         H.PROPERTY_NAMES.update(old_props)
@@ -346,10 +355,10 @@ def part2(args, summary):
     lmt = lts * (1.0 + rng.uniform(0.0, 0.04, n)) + l0 * math.cos(al) * rng.uniform(0.7, 1.3, n)
     res = {}
     for th in (1, NCPU):
-        tm, lm = best_of(lambda th=th: thelen.equilibrium_fiber_length(p, a, lmt, threads=th), args.repeat)
+        tm, lm = best_of(lambda th=th: thelen.equilibrium_fiber_length(p, a, lmt, threads=th), args.batch_repeat)
         res[th] = tm / n
     print(f"thelen equilibrium_fiber_length on {n:,} (a, lMT) pairs (soleus; a in [0,1], lMT = lTs(1+[0,4%]) + l0 cos(alpha0)[0.7,1.3]), "
-          f"min of {args.repeat}:")
+          f"min of {args.batch_repeat}:")
     for th, t in res.items():
         print(f"  threads={th}: {t * 1e9:9.1f} ns/solve")
     if not HAVE_OSIM:
@@ -424,13 +433,13 @@ def part3(args, summary):
     results = {}
     for rt in args.batch_rtols:
         for th in (1, NCPU):
-            tm, r = best_of(lambda rt=rt, th=th: thelen.simulate(params, t_out, exc, mtu, rtol=rt, threads=th, on_failure="return"), args.repeat)
+            tm, r = best_of(lambda rt=rt, th=th: thelen.simulate(params, t_out, exc, mtu, rtol=rt, threads=th, on_failure="return"), args.batch_repeat)
             rows.append((f"thelen {n} muscles", f"rtol {rt:g}, threads={th}, 101 outputs", tm, r))
             results[(rt, th)] = (tm, r)
     rt0 = args.batch_rtols[0]
-    tm, r = best_of(lambda: thelen.simulate(params, t_out_fine, exc, mtu, rtol=rt0, threads=NCPU, on_failure="return"), args.repeat)
+    tm, r = best_of(lambda: thelen.simulate(params, t_out_fine, exc, mtu, rtol=rt0, threads=NCPU, on_failure="return"), args.batch_repeat)
     rows.append((f"thelen {n} muscles", f"rtol {rt0:g}, threads={NCPU}, 1001 outputs", tm, r))
-    tm, r = best_of(lambda: thelen.simulate(params, [0.0, 1.0], exc, mtu, rtol=rt0, threads=NCPU, on_failure="return"), args.repeat)
+    tm, r = best_of(lambda: thelen.simulate(params, [0.0, 1.0], exc, mtu, rtol=rt0, threads=NCPU, on_failure="return"), args.batch_repeat)
     rows.append((f"thelen {n} muscles", f"rtol {rt0:g}, threads={NCPU}, 2 outputs", tm, r))
 
     # the 92 gait2392 muscles as read
@@ -456,7 +465,9 @@ def part3(args, summary):
         refd = {"fiber_length": ref.fiber_length, "tendon_force": ref.tendon_force}
         runs = [osim_sim(pi, t_out[1:], spec, osim_natural_cubic(knots, lmt_k[i]), a0, lm0, accuracy=1e-8, count_steps=(j == 0))
                 for j in range(args.osim_batch_repeat)]
-        o_times.append(min(x["wall_time"] for x in runs))
+        t_end = min(osim_sim(pi, [1.0], spec, osim_natural_cubic(knots, lmt_k[i]), a0, lm0, accuracy=1e-8,
+                             count_steps=False)["wall_time"] for _ in range(args.osim_batch_repeat))
+        o_times.append(min(t_end, min(x["wall_time"] for x in runs)))  # as in (1): the faster of sampled / end only
         o_steps.append(runs[0]["steps_taken"] or 0)
         o_err.append(errors(pi, {k2: v[1:] for k2, v in refd.items()}, runs[0]["fiber_length"], runs[0]["tendon_force"]))
         for rt in args.batch_rtols:
@@ -499,6 +510,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="short run")
     ap.add_argument("--parts", default="1,2,3", help="comma-separated parts to run (1, 2, 3)")
     ap.add_argument("--repeat", type=int, default=15, help="runs per thelen figure; the minimum is reported")
+    ap.add_argument("--batch-repeat", type=int, default=5, help="runs per figure of the 1,000-muscle batch and of (2)")
     ap.add_argument("--osim-repeat", type=int, default=3, help="runs per OpenSim figure in (1)")
     ap.add_argument("--knot-dt", type=float, default=0.02, help="spacing of the lMT spline knots in (1), s")
     ap.add_argument("--n-eq", type=int, default=1_000_000)
@@ -512,12 +524,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2392)
     args = ap.parse_args()
     if args.quick:
-        args.repeat, args.osim_repeat, args.n_eq, args.n_eq_osim, args.osim_eq_repeat = 3, 1, 100_000, 10, 5
+        args.repeat, args.batch_repeat, args.osim_repeat, args.n_eq, args.n_eq_osim, args.osim_eq_repeat = 3, 2, 1, 100_000, 10, 5
         args.n_batch_osim, args.osim_batch_repeat = 3, 1
     args.batch_rtols = [float(x) for x in args.batch_rtols.split(",")]
     parts = {int(x) for x in args.parts.split(",")}
     print(f"thelen {thelen.__version__}; OpenSim {H.OPENSIM_VERSION if HAVE_OSIM else 'not available'}; {NCPU} logical CPUs; "
-          f"{time.strftime('%Y-%m-%d %H:%M')}; thelen times: min of {args.repeat} runs")
+          f"{time.strftime('%Y-%m-%d %H:%M')}; thelen times: min of {args.repeat} runs (1,000-muscle batch and equilibrium: of {args.batch_repeat})")
     summary = {}
     if 1 in parts:
         part1(args, summary)
