@@ -232,9 +232,8 @@ def test_simulate_mixed_step_and_linear_controls(tmp_path):
         assert np.allclose(table.column(f"/forceset/{name}/excitation"), sig(table.time), atol=1e-15)
 
 
-@pytest.mark.xfail(strict=True, reason="library bug: simulate fails with 'the state left the valid domain' when a trial "
-                   "step of the integrator leaves the domain (it should reject the step and shrink it); passes with h_max=0.01")
 def test_simulate_step_excitation_at_a_constant_length(tmp_path):
+    """A trial step that leaves the domain after a quiet stretch is rejected and shortened, not fatal."""
     controls = tmp_path / "c.xml"
     controls.write_text(
         '<?xml version="1.0" encoding="UTF-8"?>\n<OpenSimDocument Version="20302"><ControlSet name="c"><objects>'
