@@ -224,7 +224,10 @@ def as_signal(x: Any, t: np.ndarray | None = None, name: str = "signal", kind: s
     """A Signal from a Signal, a scalar / per-muscle constant, or samples on ``t``."""
     if isinstance(x, Signal):
         return x
-    arr = np.asarray(x, dtype=np.float64)
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a Signal, a number or an array of numbers, got {type(x).__name__}") from None
     if t is not None and arr.ndim >= 1 and arr.shape[-1] == np.asarray(t).size and np.asarray(t).size > 1:
         try:
             return getattr(Signal, kind)(t, arr)
