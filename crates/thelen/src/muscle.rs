@@ -251,6 +251,29 @@ pub fn fiber_velocity_and_tendon_length(
     mtu_length: f64,
     mtu_speed: f64,
 ) -> (f64, f64) {
+    let k = fiber_kinetics(m, activation, fiber_length, mtu_length, mtu_speed);
+    (k.fiber_velocity, k.tendon_length)
+}
+
+/// The fiber velocity and the intermediate quantities it is computed from
+/// (a simulation's switching functions are made of them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kinetics {
+    /// m/s
+    pub fiber_velocity: f64,
+    /// m
+    pub tendon_length: f64,
+    pub tendon_strain: f64,
+    pub norm_fiber_length: f64,
+    /// F^CE / F0; NaN at pennation pi/2
+    pub contractile_force: f64,
+    /// Fa / F0 = max(a, 1e-6) fl
+    pub active_force: f64,
+}
+
+/// The hot path of `derivatives`: the seed's equations, as `evaluate` computes them.
+#[inline(always)]
+pub fn fiber_kinetics(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64, mtu_speed: f64) -> Kinetics {
     let p = &m.p;
     let l0 = p.optimal_fiber_length;
     let a = activation;
@@ -260,14 +283,29 @@ pub fn fiber_velocity_and_tendon_length(
     let tendon_length = mtu_length - lm * cos_alpha;
     let tendon_strain = tendon_length / p.tendon_slack_length - 1.0;
     let fse = tendon_force_length_with(tendon_strain, m.toe_strain, m.k_lin);
-    if cos_alpha == 0.0 {
-        return (if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed }, tendon_length);
-    }
     let fl = active_force_length(norm_fiber_length, p.kshape_active);
+    let active_force = (if a < EPSILON { EPSILON } else { a }) * fl;
+    if cos_alpha == 0.0 {
+        return Kinetics {
+            fiber_velocity: if fse < SINGULAR_FORCE { 0.0 } else { mtu_speed },
+            tendon_length,
+            tendon_strain,
+            norm_fiber_length,
+            contractile_force: f64::NAN,
+            active_force,
+        };
+    }
     let fpe = passive_force_length_with(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
     let fce = fse / cos_alpha - fpe;
     let v_norm = force_velocity_inverse(fce, a, fl, p.af, p.flen, p.damping);
-    (v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0), tendon_length)
+    Kinetics {
+        fiber_velocity: v_norm * max_contraction_velocity(a, l0, p.vmax, p.vmax0),
+        tendon_length,
+        tendon_strain,
+        norm_fiber_length,
+        contractile_force: fce,
+        active_force,
+    }
 }
 
 /// The state derivatives (da/dt, dlM/dt) that an integrator calls.

@@ -23,7 +23,7 @@
 //!   velocity is set to zero: the fiber length never goes below the muscle
 //!   width. The event lM = w lands the state exactly on w.
 
-use crate::curves::{active_force_length, passive_force_length_with, tendon_force_length_with, EPSILON, EXTRAP};
+use crate::curves::{EPSILON, EXTRAP};
 use crate::dopri5::{Control, Dopri5, Dopri5Error, Step};
 use crate::error::ThelenError;
 use crate::muscle::{self, Muscle};
@@ -87,23 +87,23 @@ pub struct Inputs<'a> {
 /// The switching functions at one state, NaN where undefined (F^CE at pennation pi/2).
 #[inline]
 pub fn switches(m: &Muscle, excitation: f64, activation: f64, fiber_length: f64, mtu_length: f64) -> [f64; NSWITCH] {
+    let k = muscle::fiber_kinetics(m, activation, fiber_length, mtu_length, 0.0);
+    switches_of(m, excitation, activation, fiber_length, &k)
+}
+
+/// The switching functions from the quantities the fiber velocity was computed from.
+#[inline]
+pub fn switches_of(m: &Muscle, excitation: f64, activation: f64, fiber_length: f64, k: &muscle::Kinetics) -> [f64; NSWITCH] {
     let p = &m.p;
-    let x = fiber_length / p.optimal_fiber_length;
-    let cos_alpha = muscle::cos_pennation(fiber_length, m.muscle_width);
-    let tendon_strain = (mtu_length - fiber_length * cos_alpha) / p.tendon_slack_length - 1.0;
-    let fse = tendon_force_length_with(tendon_strain, m.toe_strain, m.k_lin);
-    let fl = active_force_length(x, p.kshape_active);
-    let fpe = passive_force_length_with(x, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
-    let fa = (if activation < EPSILON { EPSILON } else { activation }) * fl;
-    let fce = if cos_alpha == 0.0 { f64::NAN } else { fse / cos_alpha - fpe };
+    let (fce, fa) = (k.contractile_force, k.active_force);
     let width = m.muscle_width;
     [
         fce - fa,                                   // inverse force-velocity: v = 0
         fce,                                        // inverse force-velocity: F^CE = 0
         fce - EXTRAP * fa * p.flen,                 // inverse force-velocity: extrapolation above
-        tendon_strain / p.fmax_tendon_strain,       // tendon: slack
-        tendon_strain / m.toe_strain - 1.0,         // tendon: toe to linear
-        x - (1.0 + p.fmax_muscle_strain),           // passive: exponential to linear
+        k.tendon_strain / p.fmax_tendon_strain,     // tendon: slack
+        k.tendon_strain / m.toe_strain - 1.0,       // tendon: toe to linear
+        k.norm_fiber_length - (1.0 + p.fmax_muscle_strain), // passive: exponential to linear
         excitation - activation,                    // activation rate: tau_act / tau_deact
         activation / EPSILON - 1.0,                 // activation floor of the force-velocity
         activation - 1.0,                           // Vmax: (Vmax0 + a (Vmax - Vmax0)) until a = 1
@@ -213,6 +213,9 @@ pub fn simulate(p: &MuscleParams, inputs: &Inputs, t_out: &[f64], initial: [f64;
         let kl = mtu.piece_in(t, tb);
         let u_at = |s: f64| exc.value_in(ku, s);
         let lmt_at = |s: f64| mtu.value_in(kl, s);
+        // The last evaluation's switching functions: the integrator's last
+        // stage is f(t1, y1) (FSAL), so after a step they are those of its end.
+        let last = std::cell::Cell::new((f64::NAN, [f64::NAN; 2], f64::NAN, None::<muscle::Kinetics>));
         let rhs = |s: f64, y: &[f64; 2]| -> Result<[f64; 2], ThelenError> {
             let (a, lm) = (y[0], y[1]);
             if !(lm > 0.0) || !lm.is_finite() || !a.is_finite() {
@@ -220,13 +223,24 @@ pub fn simulate(p: &MuscleParams, inputs: &Inputs, t_out: &[f64], initial: [f64;
             }
             let u = u_at(s);
             let da = muscle::activation_rate(u, a, p.activation_time_constant, p.deactivation_time_constant);
-            let mut dl = muscle::fiber_velocity(&m, a, lm, lmt_at(s), mtu.derivative_in(kl, s));
+            let kin = muscle::fiber_kinetics(&m, a, lm, lmt_at(s), mtu.derivative_in(kl, s));
+            if opts.events {
+                last.set((s, *y, u, Some(kin)));
+            }
+            let mut dl = kin.fiber_velocity;
             if lm <= width && dl < 0.0 {
                 dl = 0.0; // the fiber never shortens below the muscle width
             }
             Ok([da, dl])
         };
-        let g_at = |s: f64, y: &[f64; 2]| switches(&m, u_at(s), y[0], y[1], lmt_at(s));
+        let g_at = |s: f64, y: &[f64; 2]| {
+            let (ls, ly, lu, lk) = last.get();
+            if let (true, Some(k)) = (ls == s && ly == *y, lk) {
+                switches_of(&m, lu, y[0], y[1], &k)
+            } else {
+                switches(&m, u_at(s), y[0], y[1], lmt_at(s))
+            }
+        };
 
         // Signs at the start of the segment (the inputs may have jumped here).
         let g0 = g_at(t, &y);
