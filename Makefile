@@ -34,7 +34,9 @@ test-python: setup
 	$(PY) -m pytest tests README.md python/thelen --doctest-glob='README.md' --doctest-modules -q
 
 bench: setup
-	$(PY) benchmarks/bench_evaluate.py
+	@$(PY) -m pip install -q "opensim==4.6" || echo "note: without opensim 4.6 the OpenSim columns are skipped"
+	$(PY) benchmarks/bench_evaluate.py --rust
+	$(PY) benchmarks/bench_simulate.py
 
 clean:
 	rm -rf $(VENV) target

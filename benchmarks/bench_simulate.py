@@ -93,7 +93,13 @@ except Exception:  # pragma: no cover
     H = None
     HAVE_OSIM = False
 
-GAIT2392 = Path(os.environ.get("THELEN_GAIT2392", "/work/shared/data/models/gait2392_thelen2003muscle.osim"))
+# the shared data sit beside the checkout (../shared/data)
+GAIT2392 = Path(
+    os.environ.get(
+        "THELEN_GAIT2392",
+        Path(__file__).resolve().parents[1].parent / "shared" / "data" / "models" / "gait2392_thelen2003muscle.osim",
+    )
+)
 SOLEUS = dict(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25, pennation_angle_at_optimal=0.4363)
 NCPU = os.cpu_count() or 1
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import math
+
 import numpy as np
 
 from . import _core
@@ -29,7 +31,7 @@ def _apply(fn, **named: Any) -> np.ndarray:
         if not np.isfinite(v).all():
             raise ValueError(f"{k} must be finite")
     shape = broadcast_shape(arrays)
-    n = int(np.prod(shape, dtype=np.int64))
+    n = math.prod(shape)
     if n == 0:
         return np.empty(shape)
     return fn(*(column(v, shape) for v in arrays.values()), n).reshape(shape)

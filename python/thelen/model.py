@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Any, Iterator
 
+import math
+
 import numpy as np
 
 from . import _core
@@ -151,7 +153,7 @@ def evaluate(
     params = as_params(params)
     states = _states(activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, excitation=excitation, mtu_speed=mtu_speed)
     shape = broadcast_shape(states, params)
-    n = int(np.prod(shape, dtype=np.int64))
+    n = math.prod(shape)
     cols = {k: column(v, shape) for k, v in states.items()}
     if n == 0:
         names = OUTPUTS if excitation is not None else OUTPUTS[:-1]
@@ -192,7 +194,7 @@ def derivatives(
     params = as_params(params)
     states = _states(excitation=excitation, activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, mtu_speed=mtu_speed)
     shape = broadcast_shape(states, params)
-    n = int(np.prod(shape, dtype=np.int64))
+    n = math.prod(shape)
     if n == 0:
         return np.empty(shape), np.empty(shape)
     cols = {k: column(v, shape) for k, v in states.items()}

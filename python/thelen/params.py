@@ -173,7 +173,7 @@ class MuscleParams:
     @property
     def size(self) -> int:
         """Number of muscles (1 for scalar fields)."""
-        return int(np.prod(self._shape, dtype=np.int64))
+        return math.prod(self._shape)
 
     def __len__(self) -> int:
         if not self._shape:

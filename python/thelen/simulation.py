@@ -53,7 +53,7 @@ def equilibrium_fiber_length(params: Any, activation: Any, mtu_length: Any, *, t
     params = as_params(params)
     states = {"activation": as_float("activation", activation), "mtu_length": as_float("mtu_length", mtu_length)}
     shape = broadcast_shape(states, params)
-    n = int(np.prod(shape, dtype=np.int64))
+    n = math.prod(shape)
     if n == 0:
         return np.empty(shape)
     try:

@@ -151,6 +151,8 @@ pub fn evaluate_many(
 ) -> Result<(), (usize, ThelenError)> {
     assert!(out.iter().all(|o| o.len() == n));
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
+    let uniform = params.is_uniform();
+    let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let ptrs = &ptrs;
         for i in start..end {
@@ -160,8 +162,8 @@ pub fn evaluate_many(
             let u = states.excitation.map(|c| c.at(i));
             let vmt = states.mtu_speed.at(i);
             check_state(a, lm, lmt, u, vmt).map_err(|e| (i, e))?;
-            let p = params.at(i);
-            let o = muscle::evaluate(&p, a, lm, lmt, u.unwrap_or(f64::NAN), vmt);
+            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let o = muscle::evaluate_muscle(&m, a, lm, lmt, u.unwrap_or(f64::NAN), vmt);
             if o.tendon_length < 0.0 {
                 return Err((i, short_mtu(lmt)));
             }
@@ -302,6 +304,7 @@ pub fn simulate_many(
             };
             let exc = &job.inputs.excitation;
             let mtu = &job.inputs.mtu_length;
+            let m = muscle::Muscle::new(&job.params);
             for j in 0..nt {
                 let t = t_out[j];
                 let (a, lm) = (sol.activation[j], sol.fiber_length[j]);
@@ -314,7 +317,7 @@ pub fn simulate_many(
                 let vals = if a.is_nan() || lm.is_nan() {
                     [f64::NAN; 17]
                 } else {
-                    let mut o = muscle::evaluate(&job.params, a, lm, lmt, u, vmt);
+                    let mut o = muscle::evaluate_muscle(&m, a, lm, lmt, u, vmt);
                     if o.cos_pennation == 0.0 && o.fiber_velocity < 0.0 {
                         // as integrated: the fiber never shortens below the muscle width
                         o.fiber_velocity = 0.0;

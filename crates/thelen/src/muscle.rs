@@ -5,7 +5,7 @@
 //! Names, order and one-line comments follow `python/thelen/reference.py`.
 
 use crate::curves::{
-    active_force_length, force_velocity_inverse, passive_force_length, passive_force_length_with, tendon_force_length,
+    active_force_length, force_velocity_inverse, passive_force_length_with,
     tendon_force_length_with, EPSILON, KLIN_NUMERATOR, TOE_STRAIN_FRACTION,
 };
 use crate::params::MuscleParams;
@@ -19,6 +19,13 @@ pub const SINGULAR_FORCE: f64 = 1.4901161193847656e-8;
 #[inline]
 pub fn pennation(fiber_length: f64, optimal_fiber_length: f64, pennation_angle_at_optimal: f64) -> (f64, f64) {
     let w = optimal_fiber_length * pennation_angle_at_optimal.sin(); // muscle width, constant
+    pennation_from_width(fiber_length, w)
+}
+
+/// `pennation` with the muscle width w computed once per muscle.
+#[inline]
+pub fn pennation_from_width(fiber_length: f64, muscle_width: f64) -> (f64, f64) {
+    let w = muscle_width;
     let x = if fiber_length == 0.0 { 0.0 } else { w / fiber_length };
     if x <= 0.0 {
         (0.0, 1.0)
@@ -153,18 +160,32 @@ pub fn evaluate(
     excitation: f64,
     mtu_speed: f64,
 ) -> Outputs {
+    evaluate_muscle(&Muscle::new(p), activation, fiber_length, mtu_length, excitation, mtu_speed)
+}
+
+/// `evaluate` with the per-muscle constants computed once (the same operations).
+#[inline]
+pub fn evaluate_muscle(
+    m: &Muscle,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    excitation: f64,
+    mtu_speed: f64,
+) -> Outputs {
+    let p = &m.p;
     let l0 = p.optimal_fiber_length;
     let f0 = p.max_isometric_force;
     let a = activation;
     let lm = fiber_length;
 
     let norm_fiber_length = lm / l0; // lM / l0
-    let (alpha, cos_alpha) = pennation(lm, l0, p.pennation_angle_at_optimal);
+    let (alpha, cos_alpha) = pennation_from_width(lm, m.muscle_width);
     let tendon_length = mtu_length - lm * cos_alpha; // seed: lT = lMT - lM cos(alpha)
     let tendon_strain = tendon_length / p.tendon_slack_length - 1.0; // seed: eT = (lT - lTs) / lTs
-    let fse = tendon_force_length(tendon_strain, p.fmax_tendon_strain); // F^T / F0
+    let fse = tendon_force_length_with(tendon_strain, m.toe_strain, m.k_lin); // F^T / F0
     let fl = active_force_length(norm_fiber_length, p.kshape_active);
-    let fpe = passive_force_length(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive);
+    let fpe = passive_force_length_with(norm_fiber_length, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive);
     let vmax = max_contraction_velocity(a, l0, p.vmax, p.vmax0);
 
     let (fce, fv, norm_fiber_velocity, fiber_velocity);
