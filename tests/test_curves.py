@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-import thelen
 from thelen import curves, reference
 
 IMPLS = [pytest.param(curves, id="core"), pytest.param(reference, id="reference")]

@@ -16,7 +16,7 @@ import numpy as np
 from . import _core
 from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
 
-__all__ = ["evaluate", "derivatives", "Evaluation", "OUTPUTS"]
+__all__ = ["evaluate", "derivatives", "Evaluation", "Quantities", "OUTPUTS"]
 
 #: The quantities of an Evaluation, in the core's order.
 OUTPUTS: tuple[str, ...] = tuple(_core.OUTPUTS)
@@ -42,7 +42,42 @@ _UNITS = {
 }
 
 
-class Evaluation:
+class Quantities:
+    """Named arrays of one computation, read as attributes or by key."""
+
+    __slots__ = ("_data",)
+
+    def _missing(self, name: str) -> AttributeError:
+        return AttributeError(f"{type(self).__name__} has no quantity {name!r}; quantities are {', '.join(self._data)}")
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name.startswith("__") or name == "_data":
+            raise AttributeError(name)
+        try:
+            return self._data[name]
+        except KeyError:
+            raise self._missing(name) from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._data[name]
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._data
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def keys(self):
+        return self._data.keys()
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return dict(self._data)
+
+    def __dir__(self) -> list[str]:
+        return sorted(set(super().__dir__()) | set(self._data))
+
+
+class Evaluation(Quantities):
     """Every quantity of the model at one instant, as NumPy arrays of one shape.
 
     Attributes (seed's symbols in brackets):
@@ -67,37 +102,16 @@ class Evaluation:
     tendon), as ``shared/spec/seed-reading.md`` reads the implementation.
     """
 
-    __slots__ = ("_data", "shape")
+    __slots__ = ("shape",)
 
     def __init__(self, data: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
         self._data = data
         self.shape = shape
 
-    def __getattr__(self, name: str) -> np.ndarray:
-        try:
-            return self._data[name]
-        except KeyError:
-            if name == "activation_rate":
-                raise AttributeError("activation_rate needs an excitation: evaluate(..., excitation=u)") from None
-            raise AttributeError(f"Evaluation has no quantity {name!r}; quantities are {', '.join(self._data)}") from None
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self._data[name]
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._data
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._data)
-
-    def keys(self):
-        return self._data.keys()
-
-    def as_dict(self) -> dict[str, np.ndarray]:
-        return dict(self._data)
-
-    def __dir__(self) -> list[str]:
-        return sorted(set(super().__dir__()) | set(self._data))
+    def _missing(self, name: str) -> AttributeError:
+        if name == "activation_rate":
+            return AttributeError("activation_rate needs an excitation: evaluate(..., excitation=u)")
+        return super()._missing(name)
 
     def __repr__(self) -> str:
         if self.shape == ():

@@ -14,15 +14,14 @@ number of threads.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterator, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from . import _core
 from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
 from .errors import EquilibriumError, SimulationError
-from .model import OUTPUTS
-from .params import MuscleParams
+from .model import Quantities
 from .signal import Signal, as_signal
 
 __all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTPUTS"]
@@ -68,7 +67,7 @@ def equilibrium_fiber_length(params: Any, activation: Any, mtu_length: Any, *, t
     return out.reshape(shape)
 
 
-class SimulationResult:
+class SimulationResult(Quantities):
     """Trajectories of a simulation: ``t`` (T,) and, per quantity, arrays of
     shape (T,) for one muscle or (N, T) for a set.
 
@@ -82,6 +81,8 @@ class SimulationResult:
     values are NaN from the first output time it did not reach.
     """
 
+    __slots__ = ("t", "stats", "status", "_single", "names")
+
     def __init__(self, t, data, stats, status, single, names=None):
         self.t = t
         self._data = data
@@ -93,30 +94,6 @@ class SimulationResult:
     @property
     def success(self) -> bool:
         return all(s == "success" for s in self.status)
-
-    def __getattr__(self, name: str) -> np.ndarray:
-        try:
-            return self._data[name]
-        except KeyError:
-            raise AttributeError(f"SimulationResult has no quantity {name!r}; quantities are {', '.join(self._data)}") from None
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self._data[name]
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._data
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._data)
-
-    def keys(self):
-        return self._data.keys()
-
-    def as_dict(self) -> dict[str, np.ndarray]:
-        return dict(self._data)
-
-    def __dir__(self) -> list[str]:
-        return sorted(set(super().__dir__()) | set(self._data))
 
     def __repr__(self) -> str:
         n = 1 if self._single else len(self.status)
@@ -274,9 +251,9 @@ def simulate(
 
     a0 = initial(initial_activation, "initial_activation", 0.0, 1.0)
     l0 = initial(initial_fiber_length, "initial_fiber_length", 0.0, None)
-    shape = (n,) if params.shape or n > 1 else ()
-    pcols = param_columns(params, (n,) if params.shape else ())
-    atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), (n,) if params.shape else ())
+    pshape = (n,) if params.shape else ()
+    pcols = param_columns(params, pshape)
+    atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), pshape)
     outs, stats, status = _core.simulate(
         pcols, n, t, exc_arg, mtu_arg, a0, l0, float(rtol), float(atol), atol_l, h_max, int(max_steps), bool(events), threads
     )

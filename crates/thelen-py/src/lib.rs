@@ -229,7 +229,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(force_velocity_inverse, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
-    m.add("SIM_OUTPUTS", batch::SIM_OUTPUTS.to_vec())?;
+    m.add("SIM_OUTPUTS", batch::sim_outputs())?;
     Ok(())
 }
 
@@ -330,10 +330,10 @@ fn simulate<'py>(
         })
         .collect();
     let nt = t.len();
-    let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..batch::SIM_OUTPUTS.len()).map(|_| zeros(py, n * nt)).collect();
+    let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..batch::SIM_QUANTITIES).map(|_| zeros(py, n * nt)).collect();
     let mut views: Vec<_> = outs.iter().map(|o| o.readwrite()).collect();
     let mut slices: Vec<&mut [f64]> = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array")).collect();
-    let mut arr: [&mut [f64]; 22] = std::array::from_fn(|_| &mut [][..]);
+    let mut arr: [&mut [f64]; batch::SIM_QUANTITIES] = std::array::from_fn(|_| &mut [][..]);
     for (k, s) in slices.drain(..).enumerate() {
         arr[k] = s;
     }

@@ -233,32 +233,17 @@ pub struct Job<'a> {
     pub options: simulate::Options,
 }
 
-/// The quantities a batch simulation writes, per muscle and output time:
-/// the states, the inputs, then every `OUTPUTS` quantity.
-pub const SIM_OUTPUTS: [&str; 22] = [
-    "activation",
-    "fiber_length",
-    "excitation",
-    "mtu_length",
-    "mtu_speed",
-    "norm_fiber_length",
-    "pennation_angle",
-    "cos_pennation",
-    "tendon_length",
-    "tendon_strain",
-    "norm_tendon_force",
-    "tendon_force",
-    "active_force_length",
-    "passive_force_length",
-    "active_fiber_force",
-    "passive_fiber_force",
-    "contractile_force",
-    "force_velocity",
-    "max_contraction_velocity",
-    "norm_fiber_velocity",
-    "fiber_velocity",
-    "activation_rate",
-];
+/// What a batch simulation writes per muscle and output time before the
+/// `OUTPUTS` quantities: the states, then the inputs.
+pub const SIM_STATES_AND_INPUTS: [&str; 5] = ["activation", "fiber_length", "excitation", "mtu_length", "mtu_speed"];
+
+/// Number of quantities a batch simulation writes.
+pub const SIM_QUANTITIES: usize = SIM_STATES_AND_INPUTS.len() + OUTPUTS.len();
+
+/// The names of the quantities a batch simulation writes, in order.
+pub fn sim_outputs() -> Vec<&'static str> {
+    SIM_STATES_AND_INPUTS.iter().chain(OUTPUTS.iter()).copied().collect()
+}
 
 /// The start state of a job: the given one, or activation = excitation at
 /// the start and the equilibrium fiber length.
@@ -274,7 +259,7 @@ pub fn initial_state(job: &Job, t0: f64) -> Result<[f64; 2], ThelenError> {
 }
 
 /// Simulate every job over `t_out` (each its own adaptive solve, in
-/// parallel), writing `out[q][i * T + j]` for quantity `SIM_OUTPUTS[q]`,
+/// parallel), writing `out[q][i * T + j]` for quantity `sim_outputs()[q]`,
 /// muscle `i`, time `j`. Returns each muscle's stats and status.
 ///
 /// Each muscle's numbers depend only on its own job: the result is the same
@@ -282,7 +267,7 @@ pub fn initial_state(job: &Job, t0: f64) -> Result<[f64; 2], ThelenError> {
 pub fn simulate_many(
     jobs: &[Job],
     t_out: &[f64],
-    out: &mut [&mut [f64]; 22],
+    out: &mut [&mut [f64]; SIM_QUANTITIES],
 ) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
     let nt = t_out.len();
     assert!(out.iter().all(|o| o.len() == jobs.len() * nt));
