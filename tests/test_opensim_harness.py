@@ -56,23 +56,7 @@ from thelen import reference as R  # noqa: E402
 U = np.finfo(float).eps / 2  # unit roundoff
 EPS = R.EPSILON
 
-RANGES = {
-    "max_isometric_force": (100.0, 5000.0),
-    "optimal_fiber_length": (0.02, 0.3),
-    "tendon_slack_length": (0.01, 0.5),
-    "pennation_angle_at_optimal": (0.0, 0.5),
-    "activation_time_constant": (0.005, 0.05),
-    "deactivation_time_constant": (0.02, 0.1),
-    "vmax": (5.0, 15.0),
-    "vmax0": (2.0, 8.0),
-    "fmax_tendon_strain": (0.02, 0.1),
-    "fmax_muscle_strain": (0.4, 0.8),
-    "kshape_active": (0.3, 0.7),
-    "kshape_passive": (2.0, 6.0),
-    "damping": (0.0, 0.1),
-    "af": (0.1, 0.5),
-    "flen": (1.3, 2.0),
-}
+from states import RANGES  # noqa: E402  (the random parameter ranges of the core-vs-reference tests)
 
 
 def _random_params(rng):
