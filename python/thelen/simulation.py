@@ -173,7 +173,9 @@ def simulate(
     excitation : Signal, float, or array
         u(t) in [0, 1]: a ``Signal`` (values may carry a muscle axis), a
         constant (scalar, or (N,) per muscle), or samples on ``t``
-        (shape (T,) or (N, T), interpolated linearly).
+        (shape (T,) or (N, T), interpolated linearly). The range is checked
+        at the signal's knots; a cubic excitation can overshoot between
+        them, so use steps or linear interpolation for excitations.
     mtu_length : Signal, float, or array
         lMT(t) in m, > 0; same forms. Its derivative is the ``mtu_speed``
         (use ``Signal.cubic`` for a smooth speed).
