@@ -60,6 +60,22 @@ impl<'a> ParamColumns<'a> {
             flen: c[14].at(i),
         }
     }
+    /// The per-muscle constants of entry `i`, reusing `cache` when entry
+    /// `i` has the same parameters as the previous one (a set of muscles
+    /// broadcast over time repeats each muscle's parameters in a run).
+    #[inline(always)]
+    pub fn muscle_at(&self, i: usize, cache: &mut Option<muscle::Muscle>) -> muscle::Muscle {
+        let p = self.at(i);
+        match cache {
+            Some(m) if m.p == p => *m,
+            _ => {
+                let m = muscle::Muscle::new(&p);
+                *cache = Some(m);
+                m
+            }
+        }
+    }
+
     /// True when every parameter is a single shared value.
     pub fn is_uniform(&self) -> bool {
         self.0.iter().all(|c| c.0.len() == 1)
@@ -155,6 +171,7 @@ pub fn evaluate_many(
     let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let ptrs = &ptrs;
+        let mut cache = None;
         for i in start..end {
             let a = states.activation.at(i);
             let lm = states.fiber_length.at(i);
@@ -162,7 +179,7 @@ pub fn evaluate_many(
             let u = states.excitation.map(|c| c.at(i));
             let vmt = states.mtu_speed.at(i);
             check_state(a, lm, lmt, u, vmt).map_err(|e| (i, e))?;
-            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let m = if uniform { m0 } else { params.muscle_at(i, &mut cache) };
             let o = muscle::evaluate_muscle(&m, a, lm, lmt, u.unwrap_or(f64::NAN), vmt);
             if o.tendon_length < 0.0 {
                 return Err((i, short_mtu(lmt)));
@@ -196,6 +213,7 @@ pub fn derivatives_many(
     let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let (pa, pv) = (pa, pv);
+        let mut cache = None;
         for i in start..end {
             let a = states.activation.at(i);
             let lm = states.fiber_length.at(i);
@@ -203,7 +221,7 @@ pub fn derivatives_many(
             let u = excitation.at(i);
             let vmt = states.mtu_speed.at(i);
             check_state(a, lm, lmt, Some(u), vmt).map_err(|e| (i, e))?;
-            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let m = if uniform { m0 } else { params.muscle_at(i, &mut cache) };
             let da = muscle::activation_rate(u, a, m.p.activation_time_constant, m.p.deactivation_time_constant);
             let (dl, tendon_length) = muscle::fiber_velocity_and_tendon_length(&m, a, lm, lmt, vmt);
             if tendon_length < 0.0 {
@@ -337,8 +355,9 @@ pub fn equilibrium_many(
     let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let po = po;
+        let mut cache = None;
         for i in start..end {
-            let m = if uniform { m0 } else { muscle::Muscle::new(&params.at(i)) };
+            let m = if uniform { m0 } else { params.muscle_at(i, &mut cache) };
             let lm = crate::equilibrium::equilibrium_fiber_length(&m, activation.at(i), mtu_length.at(i))
                 .map_err(|e| (i, e))?;
             // SAFETY: index i < n belongs to this chunk only.
