@@ -1,0 +1,102 @@
+//! One muscle's simulation in the core: the activation's closed form under
+//! steps, knots and events landed on exactly, the width floor, batches equal
+//! to single solves whatever the thread count.
+
+use thelen::batch::{self, Job, SIM_QUANTITIES};
+use thelen::params::MuscleParams;
+use thelen::signal::{Kind, Signal};
+use thelen::simulate::{simulate, Inputs, Options};
+
+fn soleus() -> MuscleParams {
+    MuscleParams {
+        max_isometric_force: 3549.0,
+        optimal_fiber_length: 0.05,
+        tendon_slack_length: 0.25,
+        pennation_angle_at_optimal: 0.4363,
+        ..Default::default()
+    }
+}
+
+fn steps<'a>(times: &'a [f64], coef: &'a [[f64; 4]], initial: f64) -> Signal<'a> {
+    Signal { kind: Kind::Steps, times, coef, initial }
+}
+
+#[test]
+fn activation_follows_the_closed_form_under_steps() {
+    // node i+1 holds on (t_i, t_i+1]: 0.3 on (0, 0.2], 0.05 on (0.2, 0.5]
+    let times = [0.0, 0.2, 0.5];
+    let coef = [[0.3, 0.0, 0.0, 0.0], [0.05, 0.0, 0.0, 0.0]];
+    let exc = steps(&times, &coef, 0.3);
+    let c = [[0.30, 0.0, 0.0, 0.0]];
+    let mtu = Signal::constant(&c);
+    let t_out: Vec<f64> = (0..=50).map(|i| i as f64 * 0.01).collect();
+    let opts = Options { rtol: 1e-10, atol: [1e-12, 1e-12], ..Default::default() };
+    let lm0 = thelen::equilibrium::equilibrium_fiber_length(&thelen::Muscle::new(&soleus()), 0.3, 0.30).unwrap();
+    let sol = simulate(&soleus(), &Inputs { excitation: exc, mtu_length: mtu }, &t_out, [0.3, lm0], &opts);
+    assert!(sol.status.is_ok());
+    for (j, &t) in t_out.iter().enumerate() {
+        let exact = if t <= 0.2 { 0.3 } else { 0.05 + 0.25 * (-(t - 0.2) / 0.04f64).exp() };
+        assert!((sol.activation[j] - exact).abs() < 1e-9, "t={t}: {} vs {exact}", sol.activation[j]);
+    }
+    // the isometric start stays isometric while the excitation holds
+    assert!((sol.fiber_length[10] - lm0).abs() < 1e-12);
+    // one segment per piece of the excitation
+    assert_eq!(sol.stats.n_segments, 2);
+}
+
+#[test]
+fn fiber_stays_at_the_width_when_pushed() {
+    let p = soleus();
+    let w = p.muscle_width();
+    let e = [[0.5, 0.0, 0.0, 0.0]];
+    let times = [0.0, 0.1];
+    let mtu_coef = [[0.26, -0.05, 0.0, 0.0]]; // shortening at 5 cm/s
+    let mtu = Signal { kind: Kind::Continuous, times: &times, coef: &mtu_coef, initial: 0.26 };
+    let t_out = [0.0, 0.05, 0.1];
+    let sol = simulate(&p, &Inputs { excitation: Signal::constant(&e), mtu_length: mtu }, &t_out, [0.5, w], &Options::default());
+    assert!(sol.status.is_ok());
+    assert!(sol.fiber_length.iter().all(|&l| l >= w), "{:?}", sol.fiber_length);
+}
+
+#[test]
+fn batch_is_bit_for_bit_whatever_the_threads() {
+    let times: Vec<f64> = (0..=20).map(|i| i as f64 * 0.025).collect();
+    let n = 6;
+    let coefs: Vec<Vec<[f64; 4]>> = (0..n)
+        .map(|i| (0..20).map(|k| [0.05 + 0.9 * (((i * 7 + k * 3) % 10) as f64) / 9.0, 0.0, 0.0, 0.0]).collect())
+        .collect();
+    let mtu_c = [[0.295, 0.0, 0.0, 0.0]];
+    let jobs: Vec<Job> = (0..n)
+        .map(|i| Job {
+            params: MuscleParams { max_isometric_force: 3000.0 + 100.0 * i as f64, ..soleus() },
+            inputs: Inputs { excitation: steps(&times, &coefs[i], 0.05), mtu_length: Signal::constant(&mtu_c) },
+            initial: [f64::NAN, f64::NAN],
+            options: Options::default(),
+        })
+        .collect();
+    let t_out: Vec<f64> = (0..=50).map(|i| i as f64 * 0.01).collect();
+    let one = run(&jobs, &t_out, 1);
+    let two = run(&jobs, &t_out, 2);
+    assert_eq!(one, two);
+    // and a muscle alone gives its row of the batch
+    let nt = t_out.len();
+    let alone = run(&jobs[3..4], &t_out, 1);
+    for q in 0..SIM_QUANTITIES {
+        let (a, b) = (&alone[q][..], &one[q][3 * nt..4 * nt]);
+        assert!(a.iter().zip(b).all(|(x, y)| x == y || (x.is_nan() && y.is_nan())), "quantity {q}");
+    }
+}
+
+/// Simulate `jobs` on `threads` threads; the output buffers, one per quantity.
+fn run(jobs: &[Job], t_out: &[f64], threads: usize) -> Vec<Vec<f64>> {
+    let n = jobs.len();
+    let mut bufs: Vec<Vec<f64>> = (0..SIM_QUANTITIES).map(|_| vec![0.0; n * t_out.len()]).collect();
+    {
+        let mut it = bufs.iter_mut();
+        let mut out: [&mut [f64]; SIM_QUANTITIES] = std::array::from_fn(|_| it.next().unwrap().as_mut_slice());
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let status = pool.install(|| batch::simulate_many(jobs, t_out, &mut out));
+        assert!(status.iter().all(|(_, s)| s.is_ok()));
+    }
+    bufs
+}
