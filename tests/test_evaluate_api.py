@@ -75,3 +75,11 @@ def test_bad_types_and_shapes():
         thelen.evaluate(P, np.zeros(3), np.full(4, 0.05), 0.30)
     with pytest.raises(TypeError, match="MuscleParams"):
         thelen.evaluate(42, 0.5, 0.05, 0.30)
+
+
+def test_an_impossibly_large_result_is_refused_before_any_work():
+    big = np.broadcast_to(0.5, (200_000, 200_000))  # 4e10 states: a view, no memory
+    with pytest.raises(MemoryError, match="GiB"):
+        thelen.evaluate(P, big, 0.05, 0.30)
+    with pytest.raises(MemoryError, match="GiB"):
+        thelen.simulate(P.replace(max_isometric_force=np.full(1000, 3549.0)), np.linspace(0, 1, 1_000_000), 0.5, 0.30)

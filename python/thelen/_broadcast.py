@@ -71,3 +71,28 @@ def state_error(exc: ValueError, shape: tuple[int, ...]) -> ValueError:
             return ValueError(f"{msg} (at index {idx})")
         return ValueError(msg)
     return exc
+
+
+def _physical_memory() -> int:
+    try:
+        import os
+
+        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):
+        return 64 * 2**30
+
+
+#: The largest result a single call allocates (bytes): 3/4 of the machine's
+#: memory. Beyond it a clear MemoryError is raised before any work, rather
+#: than the process being killed.
+MAX_RESULT_BYTES = int(0.75 * _physical_memory())
+
+
+def check_result_size(n_values: int, what: str) -> None:
+    """Refuse a result of ``n_values`` float64 values that would exceed MAX_RESULT_BYTES."""
+    need = 8 * n_values
+    if need > MAX_RESULT_BYTES:
+        raise MemoryError(
+            f"{what}: the result would take {need / 2**30:.1f} GiB (limit {MAX_RESULT_BYTES / 2**30:.0f} GiB); "
+            "ask for fewer states, muscles or output times, or split the work"
+        )

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, column, param_columns, state_error
 
 __all__ = ["evaluate", "derivatives", "Evaluation", "Quantities", "OUTPUTS"]
 
@@ -168,6 +168,7 @@ def evaluate(
     states = _states(activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, excitation=excitation, mtu_speed=mtu_speed)
     shape = broadcast_shape(states, params)
     n = math.prod(shape)
+    check_result_size(len(OUTPUTS) * n, f"evaluate ({n} states)")
     cols = {k: column(v, shape) for k, v in states.items()}
     if n == 0:
         names = OUTPUTS if excitation is not None else OUTPUTS[:-1]
@@ -211,6 +212,7 @@ def derivatives(
     n = math.prod(shape)
     if n == 0:
         return np.empty(shape), np.empty(shape)
+    check_result_size(2 * n, f"derivatives ({n} states)")
     cols = {k: column(v, shape) for k, v in states.items()}
     try:
         da, dl = _core.derivatives(

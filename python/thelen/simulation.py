@@ -19,7 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, column, param_columns, state_error
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, column, param_columns, state_error
 from .errors import EquilibriumError, SimulationError
 from .model import Quantities
 from .signal import Signal, as_signal
@@ -256,6 +256,7 @@ def simulate(
     pshape = (n,) if params.shape else ()
     pcols = param_columns(params, pshape)
     atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), pshape)
+    check_result_size(len(SIM_OUTPUTS) * n * t.size, f"simulate ({n} muscles x {t.size} output times)")
     outs, stats, status = _core.simulate(
         pcols, n, t, exc_arg, mtu_arg, a0, l0, float(rtol), float(atol), atol_l, h_max, int(max_steps), bool(events), threads
     )
