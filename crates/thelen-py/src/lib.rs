@@ -53,6 +53,35 @@ fn state_error(index: usize, e: ThelenError) -> PyErr {
     PyValueError::new_err((e.to_string(), index))
 }
 
+/// The state columns of a call, each checked to fit `n`.
+fn state_columns<'a>(
+    activation: &'a Arr<'_>,
+    fiber_length: &'a Arr<'_>,
+    mtu_length: &'a Arr<'_>,
+    excitation: Option<&'a Arr<'_>>,
+    mtu_speed: &'a Arr<'_>,
+    n: usize,
+) -> PyResult<StateColumns<'a>> {
+    Ok(StateColumns {
+        activation: column(activation, "activation", n)?,
+        fiber_length: column(fiber_length, "fiber_length", n)?,
+        mtu_length: column(mtu_length, "mtu_length", n)?,
+        excitation: match excitation {
+            Some(e) => Some(column(e, "excitation", n)?),
+            None => None,
+        },
+        mtu_speed: column(mtu_speed, "mtu_speed", n)?,
+    })
+}
+
+/// The mutable slices of `K` fresh output arrays.
+fn out_slices<'a, 'py, const K: usize>(
+    views: &'a mut [numpy::PyReadwriteArray1<'py, f64>],
+) -> [&'a mut [f64]; K] {
+    let mut it = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array"));
+    std::array::from_fn(|_| it.next().expect("one view per output"))
+}
+
 /// A new, uninitialised array: every element is written before it is returned.
 fn zeros<'py>(py: Python<'py>, n: usize) -> Bound<'py, PyArray1<f64>> {
     // SAFETY: the callers write all n elements (or drop the array on error).
@@ -74,23 +103,10 @@ fn evaluate<'py>(
     threads: Option<usize>,
 ) -> PyResult<Vec<Bound<'py, PyArray1<f64>>>> {
     let pc = param_columns(&params, n)?;
-    let states = StateColumns {
-        activation: column(&activation, "activation", n)?,
-        fiber_length: column(&fiber_length, "fiber_length", n)?,
-        mtu_length: column(&mtu_length, "mtu_length", n)?,
-        excitation: match &excitation {
-            Some(e) => Some(column(e, "excitation", n)?),
-            None => None,
-        },
-        mtu_speed: column(&mtu_speed, "mtu_speed", n)?,
-    };
+    let states = state_columns(&activation, &fiber_length, &mtu_length, excitation.as_ref(), &mtu_speed, n)?;
     let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..thelen::OUTPUTS.len()).map(|_| zeros(py, n)).collect();
     let mut views: Vec<_> = outs.iter().map(|o| o.readwrite()).collect();
-    let mut slices: Vec<&mut [f64]> = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array")).collect();
-    let mut arr: [&mut [f64]; 17] = std::array::from_fn(|_| &mut [][..]);
-    for (k, s) in slices.drain(..).enumerate() {
-        arr[k] = s;
-    }
+    let mut arr = out_slices::<17>(&mut views);
     let res = py.detach(|| with_threads(threads, || batch::evaluate_many(&pc, &states, n, &mut arr)))?;
     res.map_err(|(i, e)| state_error(i, e))?;
     drop(views);
@@ -112,13 +128,7 @@ fn derivatives<'py>(
     threads: Option<usize>,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
     let pc = param_columns(&params, n)?;
-    let states = StateColumns {
-        activation: column(&activation, "activation", n)?,
-        fiber_length: column(&fiber_length, "fiber_length", n)?,
-        mtu_length: column(&mtu_length, "mtu_length", n)?,
-        excitation: Some(column(&excitation, "excitation", n)?),
-        mtu_speed: column(&mtu_speed, "mtu_speed", n)?,
-    };
+    let states = state_columns(&activation, &fiber_length, &mtu_length, Some(&excitation), &mtu_speed, n)?;
     let da = zeros(py, n);
     let dl = zeros(py, n);
     {
@@ -332,11 +342,7 @@ fn simulate<'py>(
     let nt = t.len();
     let outs: Vec<Bound<'py, PyArray1<f64>>> = (0..batch::SIM_QUANTITIES).map(|_| zeros(py, n * nt)).collect();
     let mut views: Vec<_> = outs.iter().map(|o| o.readwrite()).collect();
-    let mut slices: Vec<&mut [f64]> = views.iter_mut().map(|v| v.as_slice_mut().expect("fresh array")).collect();
-    let mut arr: [&mut [f64]; batch::SIM_QUANTITIES] = std::array::from_fn(|_| &mut [][..]);
-    for (k, s) in slices.drain(..).enumerate() {
-        arr[k] = s;
-    }
+    let mut arr = out_slices::<{ batch::SIM_QUANTITIES }>(&mut views);
     let results = py.detach(|| with_threads(threads, || batch::simulate_many(&jobs, t, &mut arr)))?;
     drop(views);
     let stats = results
