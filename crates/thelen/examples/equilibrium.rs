@@ -6,7 +6,7 @@
 //! `cargo run --release --example equilibrium`
 use std::hint::black_box;
 use std::time::Instant;
-use thelen::equilibrium::solve;
+use thelen::equilibrium::{solve, solve_group, Equilibrium, LANES};
 use thelen::muscle::Muscle;
 use thelen::params::MuscleParams;
 
@@ -59,6 +59,31 @@ fn main() {
             }
             let dt = t.elapsed().as_secs_f64() / n as f64 * 1e9;
             println!("{name}: {dt:.1} ns/solve, {:.2} evaluations/solve ({sum:.3})", evals as f64 / n as f64);
+        }
+        // the same problems, LANES at a time (as `batch::equilibrium_many` does)
+        for _ in 0..3 {
+            let t = Instant::now();
+            let mut evals = 0u64;
+            let mut sum = 0.0;
+            let mut out: [Result<Equilibrium, _>; LANES] =
+                std::array::from_fn(|_| Ok(Equilibrium { fiber_length: 0.0, evaluations: 0 }));
+            for group in cases.chunks(LANES) {
+                let k = group.len();
+                let gm: Vec<Muscle> = if ms.len() == 1 { vec![ms[0]] } else { group.iter().map(|c| ms[c.0]).collect() };
+                let a: Vec<f64> = group.iter().map(|c| c.1).collect();
+                let l: Vec<f64> = group.iter().map(|c| c.2).collect();
+                solve_group(black_box(&gm), &a, &l, &mut out[..k]);
+                for e in &out[..k] {
+                    let e = e.as_ref().unwrap();
+                    evals += e.evaluations as u64;
+                    sum += e.fiber_length;
+                }
+            }
+            let dt = t.elapsed().as_secs_f64() / n as f64 * 1e9;
+            println!(
+                "{name}, {LANES} at a time: {dt:.1} ns/solve, {:.2} evaluations/solve ({sum:.3})",
+                evals as f64 / n as f64
+            );
         }
     }
 }

@@ -355,13 +355,31 @@ pub fn equilibrium_many(
     let m0 = muscle::Muscle::new(&params.at(0));
     run_chunks(n, |start, end| {
         let po = po;
+        // LANES problems at a time: the interleaved, vectorized solver
+        use crate::equilibrium::{solve_group, Equilibrium, LANES};
         let mut cache = None;
-        for i in start..end {
-            let m = if uniform { m0 } else { params.muscle_at(i, &mut cache) };
-            let lm = crate::equilibrium::equilibrium_fiber_length(&m, activation.at(i), mtu_length.at(i))
-                .map_err(|e| (i, e))?;
-            // SAFETY: index i < n belongs to this chunk only.
-            unsafe { *po.0.add(i) = lm };
+        let mut ms = [m0; LANES];
+        let (mut a, mut l) = ([0.0; LANES], [0.0; LANES]);
+        let none = || Ok(Equilibrium { fiber_length: f64::NAN, evaluations: 0 });
+        let mut res: [Result<Equilibrium, ThelenError>; LANES] = std::array::from_fn(|_| none());
+        let mut g = start;
+        while g < end {
+            let k = LANES.min(end - g);
+            for j in 0..k {
+                if !uniform {
+                    ms[j] = params.muscle_at(g + j, &mut cache);
+                }
+                a[j] = activation.at(g + j);
+                l[j] = mtu_length.at(g + j);
+            }
+            let mk = if uniform { &ms[..1] } else { &ms[..k] };
+            solve_group(mk, &a[..k], &l[..k], &mut res[..k]);
+            for (j, r) in res[..k].iter_mut().enumerate() {
+                let lm = std::mem::replace(r, none()).map_err(|e| (g + j, e))?.fiber_length;
+                // SAFETY: index g + j < n belongs to this chunk only.
+                unsafe { *po.0.add(g + j) = lm };
+            }
+            g += k;
         }
         Ok(())
     })

@@ -90,8 +90,32 @@
 //! amplifies roundoff, so the fiber velocity at the root is then only small,
 //! not zero to roundoff; the bracket is still ulps wide.
 //!
-//! Cost: about 5 residual evaluations per solve on gait-like states (see
-//! `examples/equilibrium.rs`).
+//! # Two paths, one rule
+//! [`solve`] and [`solve_group`] first run a **certified Newton iteration**
+//! (see `LaneStates`): Newton's method from the first guess, then one probe
+//! just beyond the Newton point once a step is below `1e-8 lM`. It returns a
+//! root only with a certificate that it is the rule's root: a stable sign
+//! change `r(A) > 0 > r(B)`, `A < B`, no wider than the bracketing search's
+//! final bracket, with `r` proven strictly decreasing on `[lo, B]` (`B <= x0`,
+//! or the `mono` bound at `B`), so that the crossing is the only root in
+//! `[lo, B]`. Anything else (no certificate in [`MAX_NEWTON_EVALUATIONS`],
+//! a step leaving the domain, bad input) goes to the bracketing search above
+//! ([`solve_bracketed`]), which decides and reports errors. The two agree on
+//! the root to a few ulp (tested).
+//!
+//! The Newton iteration runs [`LANES`] problems side by side, branch-free,
+//! one array per quantity, so that the compiler vectorizes it (AVX-512 or
+//! AVX2 where the processor has them, chosen at run time). For that it uses
+//! [`exp_polynomial`] instead of the C library's `exp` (within 2 ulp) and
+//! multiplies by reciprocals of the constants: its residual agrees with the
+//! one above to a few ulp of its terms, which moves a root by far less than
+//! the final bracket. No fused multiply-add is used, and a lane's arithmetic
+//! does not depend on the others or on the vector width, so a problem gets
+//! the same bits alone (`solve`), in a group, on any of these processors.
+//!
+//! Cost: about 4.5 residual evaluations per solve on gait-like states, ~70
+//! ns per solve in groups on one core of the development machine, ~270 ns
+//! alone (see `examples/equilibrium.rs`).
 
 use crate::curves::{
     active_force_length, passive_force_length_with, tendon_force_length, EPSILON, FTOE, KLIN_NUMERATOR, KTOE,
@@ -132,6 +156,7 @@ pub fn residual(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64)
 }
 
 /// One muscle at fixed activation and muscle-tendon length.
+#[derive(Clone, Copy)]
 struct Problem<'a> {
     m: &'a Muscle,
     /// max(a, EPSILON), as `force_velocity_inverse` floors it.
@@ -143,7 +168,7 @@ struct Problem<'a> {
 }
 
 /// The residual and what the search needs at one fiber length.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Point {
     x: f64,
     r: f64,
@@ -254,8 +279,547 @@ impl<'a> Problem<'a> {
 /// positive (`field: "mtu_length"`); `NoEquilibrium` when no isometric fiber
 /// length exists (unpennated muscle, muscle-tendon unit too short). The
 /// parameters are assumed valid (`MuscleParams::validate`).
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
 pub fn solve(m: &Muscle, activation: f64, mtu_length: f64) -> Result<Equilibrium, ThelenError> {
+    let mut out = [Ok(Equilibrium { fiber_length: f64::NAN, evaluations: 0 })];
+    solve_group(std::slice::from_ref(m), &[activation], &[mtu_length], &mut out);
+    let [e] = out;
+    e
+}
+
+/// [`solve`] for up to [`LANES`] independent problems at once (`m.len() == 1`:
+/// one muscle for all, else one per problem), with the same results: the
+/// certified Newton iterations of the problems are interleaved, so that the
+/// processor overlaps their evaluations.
+pub fn solve_group(m: &[Muscle], activation: &[f64], mtu_length: &[f64], out: &mut [Result<Equilibrium, ThelenError>]) {
+    if out.len() == 1 {
+        // one problem: one lane (each lane's arithmetic is the same whatever the width)
+        return solve_group_lanes::<1>(m, activation, mtu_length, out);
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F (checked above).
+            return unsafe { solve_group_avx512(m, activation, mtu_length, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked above).
+            return unsafe { solve_group_avx2(m, activation, mtu_length, out) };
+        }
+    }
+    solve_group_lanes::<LANES>(m, activation, mtu_length, out)
+}
+
+// The same code compiled for wider vectors. No fused multiply-add is enabled
+// and none is written, so every path gives the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn solve_group_avx512(m: &[Muscle], a: &[f64], l: &[f64], out: &mut [Result<Equilibrium, ThelenError>]) {
+    solve_group_lanes::<LANES>(m, a, l, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn solve_group_avx2(m: &[Muscle], a: &[f64], l: &[f64], out: &mut [Result<Equilibrium, ThelenError>]) {
+    solve_group_lanes::<LANES>(m, a, l, out)
+}
+
+#[inline(always)]
+fn solve_group_lanes<const L: usize>(
+    m: &[Muscle],
+    activation: &[f64],
+    mtu_length: &[f64],
+    out: &mut [Result<Equilibrium, ThelenError>],
+) {
+    let n = out.len();
+    assert!(n <= L && activation.len() == n && mtu_length.len() == n && (m.len() == 1 || m.len() == n));
+    let muscle = |i: usize| if m.len() == 1 { &m[0] } else { &m[i] };
+    let mut soa = Lanes::<L>::default();
+    let mut st = LaneStates::<L>::default();
+    // lanes with bad input, and idle lanes, compute a copy of a good problem
+    // (finite values throughout) and end at once without a root
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
+    let good = |i: usize| (0.0..=1.0).contains(&activation[i]) && mtu_length[i] > 0.0 && mtu_length[i].is_finite();
+    if let Some(f) = (0..n).find(|&i| good(i)) {
+        let mut a = [0.0; L];
+        let mut valid = [false; L];
+        for i in 0..L {
+            valid[i] = i < n && good(i);
+            let src = if valid[i] { i } else { f };
+            if i == 0 || m.len() > 1 {
+                soa.set_muscle(i, muscle(src));
+            } else {
+                soa.copy_muscle(0, i);
+            }
+            a[i] = activation[src];
+            soa.lmt[i] = mtu_length[src];
+        }
+        soa.set_activation(&a);
+        st.start(&soa, &valid);
+        while st.running() {
+            let pts = soa.eval(&st.x);
+            st.advance(&pts);
+        }
+    }
+    for i in 0..n {
+        let k = st.evaluations[i] as u32;
+        out[i] = if st.root[i].is_nan() {
+            solve_bracketed(muscle(i), activation[i], mtu_length[i])
+                .map(|e| Equilibrium { fiber_length: e.fiber_length, evaluations: e.evaluations + k })
+        } else {
+            Ok(Equilibrium { fiber_length: st.root[i], evaluations: k })
+        };
+    }
+}
+
+/// `exp(x)` in plain arithmetic (no call, no branch), so that `Lanes::eval`
+/// vectorizes: `x = k ln2 + r` (Cody and Waite's two-part ln2, fdlibm's
+/// constants), the Taylor polynomial of degree 13 for `|r| <= ln2/2`
+/// (truncation below 5e-18, evaluated by Estrin's scheme), times `2^k` built in the exponent bits. Within 2
+/// ulp of the C library's `exp` on [-708, 709] (tested); arguments outside
+/// are clamped (the residual only needs `exp` of values in [-708, 3]).
+#[inline(always)]
+pub fn exp_polynomial(x: f64) -> f64 {
+    const LOG2_E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000); // 6.93147180369123816490e-01
+    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76); // 1.90821492927058770002e-10
+    const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5 * 2^52: adding it rounds to an integer
+    let x = if x < -708.0 {
+        -708.0
+    } else if x > 709.0 {
+        709.0
+    } else {
+        x
+    };
+    let t = x * LOG2_E + ROUND;
+    let k = t - ROUND;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // Estrin's scheme (depth 4 instead of Horner's 13) for sum r^i / i!, i = 0..13
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    let p01 = 1.0 + r;
+    let p23 = 0.5 + r * (1.0 / 6.0);
+    let p45 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    let p67 = 1.0 / 720.0 + r * (1.0 / 5_040.0);
+    let p89 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
+    let p1011 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
+    let p1213 = 1.0 / 479_001_600.0 + r * (1.0 / 6_227_020_800.0);
+    let p = (p01 + r2 * p23 + r4 * (p45 + r2 * p67)) + r8 * (p89 + r2 * p1011 + r4 * p1213);
+    // the low bits of t hold k (ROUND's low 12 bits are zero): 2^k from (k + 1023) << 52
+    let scale = f64::from_bits(t.to_bits().wrapping_add(1023) << 52);
+    p * scale
+}
+
+/// `ln(1 + u)` for `u >= 0` to about 1e-12, in plain arithmetic (no call,
+/// no branch) so that it vectorizes; for the first guess only. `1 + u =
+/// m 2^k` with `m` in `[sqrt(1/2), sqrt(2))` (from the exponent bits), then
+/// `ln m = 2 atanh(s)`, `s = (m - 1)/(m + 1)`, by its series to `s^13`.
+#[inline(always)]
+pub fn ln_1p_guess(u: f64) -> f64 {
+    let v = 1.0 + u;
+    let b = v.to_bits();
+    let m = f64::from_bits((b & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    // the biased exponent as a float: its bits under 2^52's, minus 2^52
+    let k = f64::from_bits(((b >> 52) & 0x7ff) | 0x4330_0000_0000_0000) - 4_503_599_627_370_496.0 - 1023.0;
+    let big = m > std::f64::consts::SQRT_2;
+    let m = if big { 0.5 * m } else { m };
+    let k = if big { k + 1.0 } else { k };
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let s4 = s2 * s2;
+    let p = (1.0 + s2 * (1.0 / 3.0))
+        + s4 * ((1.0 / 5.0 + s2 * (1.0 / 7.0)) + s4 * ((1.0 / 9.0 + s2 * (1.0 / 11.0)) + s4 * (1.0 / 13.0)));
+    k * std::f64::consts::LN_2 + 2.0 * s * p
+}
+
+/// [`LANES`] problems side by side (one array per quantity), for [`Lanes::eval`].
+#[derive(Debug, Clone, Copy)]
+struct Lanes<const L: usize> {
+    lmt: [f64; L],
+    af: [f64; L],
+    mono_slope: [f64; L],
+    l0: [f64; L],
+    w: [f64; L],
+    lts: [f64; L],
+    kshape_active: [f64; L],
+    e0m: [f64; L],
+    kpe: [f64; L],
+    exp_kpe: [f64; L],
+    e_toe: [f64; L],
+    k_lin: [f64; L],
+    // reciprocals and factors, so that an evaluation divides twice only:
+    // 1/l0, 1/lTs, 1/gamma, kPE/e0M, 1/exp(kPE), KTOE/eps_toe, 2/(gamma l0), kPE/(e0M l0)
+    inv_l0: [f64; L],
+    inv_lts: [f64; L],
+    inv_kshape_active: [f64; L],
+    kpe_e0m: [f64; L],
+    inv_exp_kpe: [f64; L],
+    dfl_factor: [f64; L],
+    dfpe_factor: [f64; L],
+    dtoe_factor: [f64; L],
+    /// 1/k_lin, and max(-dfl/dlM) lTs (1 + 1e-9) (the guess, the monotonicity proof)
+    inv_k_lin: [f64; L],
+    mono_factor: [f64; L],
+}
+
+/// The residual, its derivative and `mono` of every lane.
+struct LanePoints<const L: usize> {
+    x: [f64; L],
+    r: [f64; L],
+    dr: [f64; L],
+    mono: [u64; L],
+}
+
+impl<const L: usize> Default for Lanes<L> {
+    fn default() -> Self {
+        let z = [0.0; L];
+        Lanes {
+            lmt: z,
+            af: z,
+            mono_slope: z,
+            l0: z,
+            w: z,
+            lts: z,
+            kshape_active: z,
+            e0m: z,
+            kpe: z,
+            exp_kpe: z,
+            e_toe: z,
+            k_lin: z,
+            inv_l0: z,
+            inv_lts: z,
+            inv_kshape_active: z,
+            kpe_e0m: z,
+            inv_exp_kpe: z,
+            dfl_factor: z,
+            dfpe_factor: z,
+            dtoe_factor: z,
+            inv_k_lin: z,
+            mono_factor: z,
+        }
+    }
+}
+
+impl<const L: usize> Lanes<L> {
+    /// Lane `i`'s muscle constants.
+    fn set_muscle(&mut self, i: usize, m: &Muscle) {
+        let p = &m.p;
+        self.l0[i] = p.optimal_fiber_length;
+        self.w[i] = m.muscle_width;
+        self.lts[i] = p.tendon_slack_length;
+        self.kshape_active[i] = p.kshape_active;
+        self.e0m[i] = p.fmax_muscle_strain;
+        self.kpe[i] = p.kshape_passive;
+        self.exp_kpe[i] = m.exp_kshape_passive;
+        self.e_toe[i] = TOE_STRAIN_FRACTION * p.fmax_tendon_strain;
+        self.k_lin[i] = KLIN_NUMERATOR / p.fmax_tendon_strain;
+        self.inv_l0[i] = 1.0 / p.optimal_fiber_length;
+        self.inv_lts[i] = 1.0 / p.tendon_slack_length;
+        self.inv_kshape_active[i] = 1.0 / p.kshape_active;
+        self.kpe_e0m[i] = p.kshape_passive / p.fmax_muscle_strain;
+        self.inv_exp_kpe[i] = 1.0 / m.exp_kshape_passive;
+        self.dfl_factor[i] = 2.0 / (p.kshape_active * p.optimal_fiber_length);
+        self.dfpe_factor[i] = p.kshape_passive / p.fmax_muscle_strain / p.optimal_fiber_length;
+        self.dtoe_factor[i] = KTOE / self.e_toe[i];
+        self.inv_k_lin[i] = 1.0 / self.k_lin[i];
+        // as `Problem::new`: max over lM of -dfl/dlM = sqrt(2 / (gamma e)) / l0, times lTs, with a margin
+        self.mono_factor[i] = (2.0 / (p.kshape_active * std::f64::consts::E)).sqrt() / p.optimal_fiber_length
+            * p.tendon_slack_length
+            * (1.0 + 1e-9);
+    }
+
+    /// Lane `to` gets lane `from`'s muscle constants.
+    fn copy_muscle(&mut self, from: usize, to: usize) {
+        for a in [
+            &mut self.l0,
+            &mut self.w,
+            &mut self.lts,
+            &mut self.kshape_active,
+            &mut self.e0m,
+            &mut self.kpe,
+            &mut self.exp_kpe,
+            &mut self.e_toe,
+            &mut self.k_lin,
+            &mut self.inv_l0,
+            &mut self.inv_lts,
+            &mut self.inv_kshape_active,
+            &mut self.kpe_e0m,
+            &mut self.inv_exp_kpe,
+            &mut self.dfl_factor,
+            &mut self.dfpe_factor,
+            &mut self.dtoe_factor,
+            &mut self.inv_k_lin,
+            &mut self.mono_factor,
+        ] {
+            a[to] = a[from];
+        }
+    }
+
+    /// The activations: `af = max(a, 1e-6)` and the slope of the monotonicity proof.
+    #[inline(always)]
+    fn set_activation(&mut self, a: &[f64; L]) {
+        for i in 0..L {
+            self.af[i] = if a[i] < EPSILON { EPSILON } else { a[i] };
+            self.mono_slope[i] = self.af[i] * self.mono_factor[i];
+        }
+    }
+
+    /// [`Problem::guess`] on lane `i`, branch-free (with [`exp_polynomial`]
+    /// and [`ln_1p_guess`]: only a starting point, its last digits do not matter).
+    #[inline(always)]
+    fn guess(&self, i: usize) -> f64 {
+        const TOE_LOG_SCALE: f64 = 19.085_536_923_187_668 / FTOE; // (exp(KTOE) - 1) / FTOE
+        let (l0, w, lts, lmt) = (self.l0[i], self.w[i], self.lts[i], self.lmt[i]);
+        let d = lmt - lts;
+        let g = if d > 0.0 { (d * d + w * w).sqrt() } else { l0 };
+        let x = g * self.inv_l0[i];
+        let q = w / g;
+        let cos_alpha = if q <= 0.0 {
+            1.0
+        } else if q >= 1.0 {
+            0.0
+        } else {
+            (1.0 - q * q).sqrt()
+        };
+        let dd = x - 1.0;
+        let fl = exp_polynomial(-(dd * dd) * self.inv_kshape_active[i]);
+        let e0m = self.e0m[i];
+        let fpe_exp = exp_polynomial(self.kpe_e0m[i] * dd) * self.inv_exp_kpe[i];
+        let fpe = if x > 1.0 + e0m { 1.0 + self.kpe_e0m[i] * (x - (1.0 + e0m)) } else { fpe_exp };
+        let f = cos_alpha * (self.af[i] * fl + fpe);
+        let f1 = f - TENDON_FLOOR;
+        let toe = ln_1p_guess(f1 * TOE_LOG_SCALE) / self.dtoe_factor[i];
+        let e = if f1 <= 0.0 {
+            f * (1.0 / TENDON_FLOOR) - 1.0
+        } else if f1 >= FTOE {
+            self.e_toe[i] + (f1 - FTOE) * self.inv_k_lin[i]
+        } else {
+            toe
+        };
+        let d = lmt - lts * (1.0 + e);
+        let d = if d > 0.0 { d } else { 0.0 };
+        (d * d + w * w).sqrt()
+    }
+
+    /// [`Problem::eval`] on every lane, branch-free: the same expressions,
+    /// with [`exp_polynomial`] for `exp` (within 2 ulp) and products with
+    /// reciprocals for the quotients by constants (two divisions per
+    /// evaluation are left: 1/lM and 1/cos(alpha)). The residual agrees with
+    /// `muscle.rs` to a few ulp of its terms (tested), which moves the root
+    /// by less than 1e-15 lM.
+    #[inline(always)]
+    fn eval(&self, x: &[f64; L]) -> LanePoints<L> {
+        let mut o = LanePoints { x: *x, r: [0.0; L], dr: [0.0; L], mono: [0; L] };
+        const TOE_SCALE: f64 = FTOE / 19.085_536_923_187_668; // FTOE / (exp(KTOE) - 1)
+        for i in 0..L {
+            let lm = x[i];
+            let inv_lm = 1.0 / lm;
+            let norm_fiber_length = lm * self.inv_l0[i];
+            // cos_pennation, branch-free (lM > w > 0 or w = 0 inside the search domain)
+            let q = self.w[i] * inv_lm;
+            let cos_alpha = if q <= 0.0 {
+                1.0
+            } else if q >= 1.0 {
+                0.0
+            } else {
+                (1.0 - q * q).sqrt()
+            };
+            let tendon_length = self.lmt[i] - lm * cos_alpha;
+            let e = tendon_length * self.inv_lts[i] - 1.0;
+            let e_toe = self.e_toe[i];
+            let toe_exp = exp_polynomial(self.dtoe_factor[i] * e);
+            let fse = if e > e_toe {
+                self.k_lin[i] * (e - e_toe) + FTOE
+            } else if e > 0.0 {
+                TOE_SCALE * (toe_exp - 1.0)
+            } else {
+                0.0
+            } + TENDON_FLOOR * (1.0 + e);
+            let d = norm_fiber_length - 1.0;
+            let fl = exp_polynomial(-(d * d) * self.inv_kshape_active[i]);
+            let e0m = self.e0m[i];
+            let kpe_e0m = self.kpe_e0m[i];
+            let fpe_exp = exp_polynomial(kpe_e0m * d) * self.inv_exp_kpe[i];
+            let lengthened = norm_fiber_length > 1.0 + e0m;
+            let fpe = if lengthened { 1.0 + kpe_e0m * (norm_fiber_length - (1.0 + e0m)) } else { fpe_exp };
+            let fa = self.af[i] * fl;
+            o.r[i] = fse - cos_alpha * (fa + fpe);
+
+            let dfse_de = TENDON_FLOOR
+                + if e > e_toe {
+                    self.k_lin[i]
+                } else if e > 0.0 {
+                    self.dtoe_factor[i] * (fse - TENDON_FLOOR * (1.0 + e) + TOE_SCALE)
+                } else {
+                    0.0
+                };
+            let inv_cos = 1.0 / cos_alpha;
+            let de = -inv_cos * self.inv_lts[i];
+            let dcos = q * q * inv_cos * inv_lm;
+            let dfl = -fl * d * self.dfl_factor[i];
+            let dfpe = self.dfpe_factor[i] * if lengthened { 1.0 } else { fpe };
+            o.dr[i] = dfse_de * de - (dcos * (fa + fpe) + cos_alpha * (self.af[i] * dfl + dfpe));
+            o.mono[i] = (dfse_de.min(self.k_lin[i] + TENDON_FLOOR) > self.mono_slope[i]) as u64;
+        }
+        o
+    }
+}
+
+/// The number of problems [`solve_group`] interleaves.
+pub const LANES: usize = 16;
+/// The most evaluations of the certified Newton iteration before the
+/// bracketing search takes over.
+pub const MAX_NEWTON_EVALUATIONS: u32 = 10;
+
+/// The iteration of [`solve_group`], for every lane: Newton's iteration from
+/// the first guess, then one probe beyond the converged Newton point. A lane
+/// ends with a root (`root` not NaN) only when that root is **certified** to
+/// be the one the rule picks; otherwise (`root` NaN) the bracketing search
+/// decides.
+///
+/// The certificate: the last iterate and the probe have residuals of
+/// opposite signs, `r(A) > 0 > r(B)` with `A < B` (a stable crossing), and
+/// `r` is proven strictly decreasing on `[lo, B]` (`B <= x0`, the ascending
+/// limb, or `mono` at `B`). Then the crossing is the only root in `[lo, B]`;
+/// if it lies left of `x0` it is the unique root of `[lo, x0]`, else it is
+/// the first `+` to `-` sign change right of `x0`: either way the rule's
+/// root, and the returned Newton point lies in the bracket `[A, B]`, whose
+/// width is that of the bracketing search's final probe (`2 eps lM` beyond
+/// a correction of at most `2 eps lM`, or `1e-8 lM` right after a Newton
+/// step that small). Where roundoff hides the sign change, the iteration goes
+/// on from the probe, each further probe 4 times as far.
+///
+/// [`LaneStates::advance`] is written without branches, one array per
+/// quantity, so that it vectorizes with the evaluation.
+#[derive(Debug, Clone, Copy)]
+struct LaneStates<const L: usize> {
+    /// Where the next evaluation is.
+    x: [f64; L],
+    lo: [f64; L],
+    hi: [f64; L],
+    x0: [f64; L],
+    // flags are 0 or 1, 64 bits wide like the numbers, so that all vectorizes
+    /// `x` is a probe just beyond the Newton point of the iterate `last_x`
+    /// (residual `last_r`, `last_mono`), whose Newton step was below 1e-8 lM.
+    probing: [u64; L],
+    last_x: [f64; L],
+    last_r: [f64; L],
+    last_mono: [u64; L],
+    /// The probe's distance beyond the Newton point, in units of 2 eps lM.
+    reach: [f64; L],
+    done: [u64; L],
+    root: [f64; L],
+    evaluations: [u64; L],
+}
+
+impl<const L: usize> Default for LaneStates<L> {
+    fn default() -> Self {
+        LaneStates {
+            x: [0.0; L],
+            lo: [0.0; L],
+            hi: [0.0; L],
+            x0: [0.0; L],
+            probing: [0; L],
+            last_x: [0.0; L],
+            last_r: [0.0; L],
+            last_mono: [0; L],
+            reach: [1.0; L],
+            done: [1; L],
+            root: [f64::NAN; L],
+            evaluations: [0; L],
+        }
+    }
+}
+
+impl<const L: usize> LaneStates<L> {
+    /// Every lane's domain `[lo, hi]`, `x0` and first guess. A lane with bad
+    /// input (`valid` false), an empty domain or a guess outside it ends at
+    /// once, without a root: the bracketing search decides from the start.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
+    #[inline(always)]
+    fn start(&mut self, soa: &Lanes<L>, valid: &[bool; L]) {
+        for i in 0..L {
+            let (l0, w, lmt) = (soa.l0[i], soa.w[i], soa.lmt[i]);
+            let lo = if w > MIN_NORM_FIBER_LENGTH * l0 { w } else { MIN_NORM_FIBER_LENGTH * l0 };
+            let hi = (lmt * lmt + w * w).sqrt();
+            let y = soa.guess(i);
+            let ok = valid[i] & (hi > lo) & (y > lo) & (y < hi);
+            self.x[i] = if ok { y } else { l0 };
+            self.lo[i] = lo;
+            self.hi[i] = hi;
+            self.x0[i] = if l0 < lo {
+                lo
+            } else if l0 > hi {
+                hi
+            } else {
+                l0
+            };
+            self.done[i] = !ok as u64;
+        }
+    }
+
+    /// Some lane has not ended.
+    #[inline(always)]
+    fn running(&self) -> bool {
+        self.done.iter().fold(1, |a, &d| a & d) == 0
+    }
+
+    /// Takes the evaluations at `x` and moves every lane that has not ended on.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
+    #[inline(always)]
+    fn advance(&mut self, q: &LanePoints<L>) {
+        let pick = |c: bool, a: f64, b: f64| if c { a } else { b };
+        for i in 0..L {
+            let (x, r, dr, mono) = (q.x[i], q.r[i], q.dr[i], q.mono[i] != 0);
+            let active = self.done[i] == 0;
+            self.evaluations[i] += active as u64;
+            let positive = r > 0.0;
+            // Newton's step from x; below 1e-8 lM it is in its quadratic regime
+            let tol = 2.0 * f64::EPSILON * x;
+            let step = -r / dr;
+            let newton = x + step;
+            let small = step.abs() <= 1e-8 * x;
+            // an exact zero ends the lane (a root if certified)
+            let zero = r == 0.0;
+            let zero_root = zero & ((x <= self.x0[i]) | mono);
+            // a probe: a sign change ends the lane (a root if certified)
+            let probing = self.probing[i] != 0;
+            let last_positive = self.last_r[i] > 0.0;
+            let sign_change = probing & (positive != last_positive);
+            let ax = pick(last_positive, self.last_x[i], x);
+            let bx = pick(last_positive, x, self.last_x[i]);
+            let b_mono = if last_positive { mono } else { self.last_mono[i] != 0 };
+            // the Newton point of the probe, or (roundoff: it fell outside a
+            // bracket a few ulps wide) the nearest end of the bracket
+            let in_bracket = (newton >= ax) & (newton <= bx);
+            let tight = bx - ax <= 64.0 * tol;
+            let certified = sign_change & (ax < bx) & ((small & in_bracket) | tight) & ((bx <= self.x0[i]) | b_mono);
+            let newton_in = pick(newton < ax, ax, pick(newton > bx, bx, newton));
+            // no sign change after a probe (roundoff, or the Newton point fell
+            // short): go on from the probe, each further probe 4 times as far
+            let reach = pick(probing & !sign_change, 4.0 * self.reach[i], self.reach[i]);
+            let probe = pick(positive, newton + tol * reach, newton - tol * reach);
+            let next = pick(small, probe, newton);
+            let inside = (next > self.lo[i]) & (next < self.hi[i]);
+            let budget = self.evaluations[i] < MAX_NEWTON_EVALUATIONS as u64;
+            let ends = zero | sign_change | !budget | !inside;
+            let go_on = active & !ends;
+            let root = pick(zero_root, x, pick(certified, newton_in, f64::NAN));
+            self.root[i] = pick(active & ends, root, self.root[i]);
+            self.done[i] |= (active & ends) as u64;
+            self.reach[i] = pick(go_on, reach, self.reach[i]);
+            self.probing[i] = if go_on { small as u64 } else { self.probing[i] };
+            self.last_x[i] = pick(go_on, x, self.last_x[i]);
+            self.last_r[i] = pick(go_on, r, self.last_r[i]);
+            self.last_mono[i] = if go_on { mono as u64 } else { self.last_mono[i] };
+            self.x[i] = pick(go_on, next, self.x[i]);
+        }
+    }
+}
+
+/// The bracketing search of the module documentation, from the start.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN-aware on purpose
+pub fn solve_bracketed(m: &Muscle, activation: f64, mtu_length: f64) -> Result<Equilibrium, ThelenError> {
     if !(0.0..=1.0).contains(&activation) {
         return Err(ThelenError::InvalidInput { field: "activation", value: activation, expected: "in [0, 1]" });
     }

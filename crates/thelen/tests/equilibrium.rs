@@ -8,7 +8,10 @@
 //! from `thelen::muscle`, and the basin by integrating the fiber velocity.
 
 use thelen::curves::{active_force_length, passive_force_length, tendon_force_length, EPSILON, TOE_STRAIN_FRACTION};
-use thelen::equilibrium::{equilibrium_fiber_length, residual, solve, SCAN_STEP};
+use thelen::equilibrium::{
+    equilibrium_fiber_length, exp_polynomial, ln_1p_guess, residual, solve, solve_bracketed, solve_group, Equilibrium,
+    LANES, SCAN_STEP,
+};
 use thelen::muscle::{evaluate, fiber_velocity, max_contraction_velocity, pennation, Muscle};
 use thelen::params::MuscleParams;
 use thelen::ThelenError;
@@ -35,7 +38,8 @@ fn soleus() -> MuscleParams {
 
 /// The seed's constants (unpennated and pennated) and random muscles.
 fn muscles() -> Vec<MuscleParams> {
-    let mut v = vec![MuscleParams::default(), soleus(), MuscleParams { pennation_angle_at_optimal: 0.2, ..Default::default() }];
+    let mut v =
+        vec![MuscleParams::default(), soleus(), MuscleParams { pennation_angle_at_optimal: 0.2, ..Default::default() }];
     let mut u = rng(7);
     for i in 0..14 {
         let p = MuscleParams {
@@ -166,8 +170,9 @@ fn sweep_succeeds_exactly_where_a_root_exists() {
                         evals += e.evaluations as u64;
                         max_evals = max_evals.max(e.evaluations);
                         assert_isometric(&p, a, e.fiber_length, lmt);
-                        let (l, r) = rule_bracket(&m, a, lmt, &roots)
-                            .unwrap_or_else(|| panic!("solved {e:?} but the scan finds no root: a {a} lMT {lmt} {p:?}"));
+                        let (l, r) = rule_bracket(&m, a, lmt, &roots).unwrap_or_else(|| {
+                            panic!("solved {e:?} but the scan finds no root: a {a} lMT {lmt} {p:?}")
+                        });
                         let tol = 1e-12 * e.fiber_length;
                         assert!(
                             e.fiber_length >= l - tol && e.fiber_length <= r + tol,
@@ -186,7 +191,10 @@ fn sweep_succeeds_exactly_where_a_root_exists() {
             }
         }
     }
-    eprintln!("sweep: {ok} solved ({:.2} evaluations mean, {max_evals} max), {none} without equilibrium", evals as f64 / ok as f64);
+    eprintln!(
+        "sweep: {ok} solved ({:.2} evaluations mean, {max_evals} max), {none} without equilibrium",
+        evals as f64 / ok as f64
+    );
     assert!(none > 0 && ok > 3 * none);
     assert!(max_evals <= 60, "max evaluations {max_evals}");
     assert!((evals as f64 / ok as f64) < 10.0);
@@ -279,7 +287,9 @@ fn roots_on_the_kinks() {
         let lm = (1.0 + p.fmax_muscle_strain) * l0;
         let (_, c) = pennation(lm, l0, p.pennation_angle_at_optimal);
         let x = lm / l0;
-        let fib = c * (0.5 * active_force_length(x, p.kshape_active) + passive_force_length(x, p.fmax_muscle_strain, p.kshape_passive));
+        let fib = c
+            * (0.5 * active_force_length(x, p.kshape_active)
+                + passive_force_length(x, p.fmax_muscle_strain, p.kshape_passive));
         designed.push((lm, 0.5, lts * (1.0 + strain_for_force(fib, e0t)) + lm * c));
         assert!(designed.len() >= 3, "{designed:?}");
         for (lm_star, a, lmt_star) in designed {
@@ -311,7 +321,10 @@ fn unpennated_too_short_says_why() {
     let m = Muscle::new(&p);
     match solve(&m, 0.5, 0.2) {
         Err(ThelenError::NoEquilibrium { reason }) => {
-            assert!(reason.contains("activation 0.5") && reason.contains("0.2 m") && reason.contains("too short"), "{reason}");
+            assert!(
+                reason.contains("activation 0.5") && reason.contains("0.2 m") && reason.contains("too short"),
+                "{reason}"
+            );
             assert!(reason.contains("unpennated") && reason.contains("tendon"), "{reason}");
         }
         r => panic!("{r:?}"),
@@ -376,5 +389,116 @@ fn evaluation_count_is_small() {
     let e = solve(&m, 0.3, 100.0).unwrap();
     assert!(e.evaluations < 40, "{e:?}");
     assert!(e.evaluations as f64 * SCAN_STEP * p.optimal_fiber_length < 100.0);
-    assert_isometric(&p, 0.3, e.fiber_length, 100.0);
+    // A 100 m muscle-tendon unit puts the fiber at ~1200 l0, where fl =
+    // exp(-(lM/l0 - 1)^2 / gamma) underflows to 0: Fa = 0, and the inverse
+    // force-velocity relation is 0/0 for Fce >= 0 (the seed's formulas). So
+    // only the force balance is checked here, not the fiber velocity.
+    let o = evaluate(&p, 0.3, e.fiber_length, 100.0, f64::NAN, 0.0);
+    assert_eq!(o.active_force_length, 0.0);
+    let fiber = o.cos_pennation * (0.3 * o.active_force_length + o.passive_force_length) * p.max_isometric_force;
+    assert!((o.tendon_force - fiber).abs() <= 1e-12 * fiber, "tendon {} N vs fiber {fiber} N", o.tendon_force);
+}
+
+/// The spacing of doubles at |x| (one ulp).
+fn ulp(x: f64) -> f64 {
+    let x = x.abs();
+    f64::from_bits(x.to_bits() + 1) - x
+}
+
+#[test]
+fn exp_polynomial_is_within_two_ulp_of_the_c_library() {
+    let mut worst = 0.0f64;
+    let n = 2_000_000;
+    for i in 0..n {
+        // all of [-708, 709], then densely the arguments the residual meets
+        for x in [-708.0 + 1417.0 * (i as f64 + 0.5) / n as f64, -20.0 + 23.0 * (i as f64 + 0.37) / n as f64] {
+            let (got, want) = (exp_polynomial(x), x.exp());
+            worst = worst.max((got - want).abs() / ulp(want));
+        }
+    }
+    for x in [0.0, -0.0, 1.0, -1.0, 3.0, std::f64::consts::LN_2, -708.0, 709.0] {
+        let (got, want) = (exp_polynomial(x), x.exp());
+        worst = worst.max((got - want).abs() / ulp(want));
+    }
+    eprintln!("exp_polynomial: worst {worst:.2} ulp");
+    assert!(worst <= 2.0, "{worst} ulp");
+    // clamped outside [-708, 709], NaN stays NaN
+    assert_eq!(exp_polynomial(-1e300), exp_polynomial(-708.0));
+    assert!(exp_polynomial(f64::NAN).is_nan());
+}
+
+#[test]
+fn ln_1p_guess_is_accurate_enough_for_a_first_guess() {
+    let mut worst = 0.0f64;
+    for i in 0..1_000_000 {
+        let u = 20.0 * (i as f64 + 0.5) / 1e6;
+        worst = worst.max((ln_1p_guess(u) - u.ln_1p()).abs() / u.ln_1p());
+    }
+    assert!(worst < 1e-11, "{worst}");
+    assert_eq!(ln_1p_guess(0.0), 0.0);
+}
+
+/// `solve_group` (the interleaved, vectorized path) gives, bit for bit, what
+/// `solve` gives one problem at a time, errors included, for one muscle and
+/// for a muscle per problem, with bad input mixed in.
+#[test]
+fn groups_equal_single_solves_bit_for_bit() {
+    let ms: Vec<Muscle> = muscles().iter().map(Muscle::new).collect();
+    let mut u = rng(21);
+    let none = || Ok(Equilibrium { fiber_length: f64::NAN, evaluations: 0 });
+    for round in 0..400 {
+        let k = 1 + round % LANES;
+        let per: Vec<Muscle> = (0..k).map(|_| ms[(u() * ms.len() as f64) as usize]).collect();
+        let mut a: Vec<f64> = (0..k).map(|_| if u() < 0.1 { 0.0 } else { u() }).collect();
+        let mut l: Vec<f64> = per
+            .iter()
+            .map(|m| m.p.tendon_slack_length * (0.8 + 0.3 * u()) + m.p.optimal_fiber_length * 2.0 * u())
+            .collect();
+        if round % 7 == 3 {
+            a[0] = f64::NAN;
+        }
+        if round % 11 == 5 {
+            l[k - 1] = -1.0;
+        }
+        for uniform in [true, false] {
+            let mm: &[Muscle] = if uniform { &per[..1] } else { &per };
+            let mut out: Vec<Result<Equilibrium, ThelenError>> = (0..k).map(|_| none()).collect();
+            solve_group(mm, &a, &l, &mut out);
+            for i in 0..k {
+                let single = solve(&mm[if uniform { 0 } else { i }], a[i], l[i]);
+                match (&out[i], &single) {
+                    (Ok(g), Ok(s)) => assert_eq!(g.fiber_length.to_bits(), s.fiber_length.to_bits(), "{g:?} {s:?}"),
+                    (Err(g), Err(s)) => assert_eq!(format!("{g}"), format!("{s}")),
+                    other => panic!("{other:?}"),
+                }
+            }
+        }
+    }
+}
+
+/// The certified Newton iteration and the bracketing search agree on the
+/// root to a few ulp wherever both succeed (the same rule), and the
+/// bracketing search is rarely needed on gait-like states.
+#[test]
+fn newton_path_agrees_with_the_bracketing_search() {
+    let mut u = rng(31);
+    let (mut n, mut slow, mut worst) = (0u32, 0u32, 0.0f64);
+    for p in muscles() {
+        let m = Muscle::new(&p);
+        let l0 = p.optimal_fiber_length;
+        for _ in 0..2000 {
+            let a = u();
+            let lmt = p.tendon_slack_length * (1.0 + 0.05 * u())
+                + l0 * (0.6 + 0.8 * u()) * p.pennation_angle_at_optimal.cos();
+            let (Ok(f), Ok(b)) = (solve(&m, a, lmt), solve_bracketed(&m, a, lmt)) else {
+                continue;
+            };
+            n += 1;
+            slow += (f.evaluations > 10) as u32;
+            worst = worst.max((f.fiber_length - b.fiber_length).abs() / (f64::EPSILON * b.fiber_length));
+        }
+    }
+    eprintln!("{n} solves: {slow} needed the bracketing search; worst difference {worst:.1} eps lM");
+    assert!(worst <= 64.0, "{worst}");
+    assert!((slow as f64) < 0.01 * n as f64, "{slow} of {n}");
 }
