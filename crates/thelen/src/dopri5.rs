@@ -623,6 +623,32 @@ impl<const N: usize> Dopri5<N> {
         F: FnMut(f64, &[f64; N]) -> Result<[f64; N], Er>,
         CB: FnMut(&Step<N>) -> Control,
     {
+        let mut seg = match self.begin_segment(&mut f, t0, y0, t_end, h_guess)? {
+            Begin::Segment(seg) => seg,
+            Begin::Empty(end) => return Ok(end),
+        };
+        loop {
+            let at = self.propose(&mut seg)?;
+            let st = self.step(&mut f, at.t0, &seg.y, &seg.f0, at.t1);
+            if let Some(end) = self.conclude(&mut seg, &at, st, &mut on_step)? {
+                return Ok(end);
+            }
+        }
+    }
+
+    /// The start of [`Dopri5::integrate_segment`]: checks, `f(t0, y0)` and
+    /// the first step size (the automatic choice costs one more evaluation).
+    pub fn begin_segment<F, Er>(
+        &mut self,
+        f: &mut F,
+        t0: f64,
+        y0: [f64; N],
+        t_end: f64,
+        h_guess: f64,
+    ) -> Result<Begin<N>, Dopri5Error<Er>>
+    where
+        F: FnMut(f64, &[f64; N]) -> Result<[f64; N], Er>,
+    {
         self.check_options()?;
         if !t0.is_finite() || !t_end.is_finite() {
             return Err(Dopri5Error::InvalidInput { reason: "t0 and t_end must be finite" });
@@ -638,125 +664,261 @@ impl<const N: usize> Dopri5<N> {
         }
         if t_end == t0 {
             let h_next = if h_guess > 0.0 { h_guess.min(self.h_max) } else { self.h_init };
-            return Ok(SegmentEnd { t: t0, y: y0, h_next, stopped: false });
+            return Ok(Begin::Empty(SegmentEnd { t: t0, y: y0, h_next, stopped: false }));
         }
 
-        let mut f0 = self.eval(&mut f, t0, &y0)?;
+        let f0 = self.eval(f, t0, &y0)?;
         let mut h = if h_guess > 0.0 {
             h_guess
         } else if self.h_init > 0.0 {
             self.h_init
         } else {
-            self.initial_step_capped(&mut f, t0, &y0, &f0, t_end - t0)?
+            self.initial_step_capped(f, t0, &y0, &f0, t_end - t0)?
         };
         h = h.min(self.h_max);
+        Ok(Begin::Segment(Segment {
+            t: t0,
+            y: y0,
+            f0,
+            h,
+            target: t_end,
+            err_old: 1e-4,
+            rejected_last: false,
+            n_attempts: 0,
+            stopped: false,
+        }))
+    }
 
-        let expo1 = 0.2 - 0.75 * self.beta;
-        let mut err_old: f64 = 1e-4;
-        let mut rejected_last = false;
-        let mut n_attempts: u64 = 0;
-        let mut t = t0;
-        let mut y = y0;
-        let mut target = t_end;
-        let mut stopped = false;
+    /// The next step to try in `seg`: from `seg.t` to `t1` (the segment end,
+    /// or the stop time, exactly, when within 1% of the proposed step).
+    pub fn propose<Er>(&self, seg: &mut Segment<N>) -> Result<Attempt, Dopri5Error<Er>> {
+        let (t, h) = (seg.t, seg.h);
+        let tiny = 16.0 * f64::EPSILON * t.abs();
+        if !(h > tiny) || !(h >= f64::MIN_POSITIVE) {
+            return Err(Dopri5Error::StepSizeUnderflow { t, h });
+        }
+        if seg.n_attempts >= self.max_steps {
+            return Err(Dopri5Error::TooManySteps { t, max_steps: self.max_steps });
+        }
+        seg.n_attempts += 1;
+        let remaining = seg.target - t;
+        let (t1, last) = if remaining <= 1.01 * h { (seg.target, true) } else { (t + h, false) };
+        // Guard against t + h rounding onto or past the target.
+        let (t1, last) = if !last && t1 >= seg.target { (seg.target, true) } else { (t1, last) };
+        Ok(Attempt { t0: t, t1, last })
+    }
 
-        loop {
-            // Proposed step h (controller); decide where this step ends.
-            let tiny = 16.0 * f64::EPSILON * t.abs();
-            if !(h > tiny) || !(h >= f64::MIN_POSITIVE) {
-                return Err(Dopri5Error::StepSizeUnderflow { t, h });
-            }
-            if n_attempts >= self.max_steps {
-                return Err(Dopri5Error::TooManySteps { t, max_steps: self.max_steps });
-            }
-            n_attempts += 1;
-
-            let remaining = target - t;
-            let (t1, last) = if remaining <= 1.01 * h {
-                (target, true)
-            } else {
-                (t + h, false)
-            };
-            // Guard against t + h rounding onto or past the target.
-            let (t1, last) = if !last && t1 >= target { (target, true) } else { (t1, last) };
-            let h_step = t1 - t;
-
-            let st = match self.step(&mut f, t, &y, &f0, t1) {
-                Ok(st) => st,
-                // A trial step whose stages leave the domain (or give a
-                // non-finite derivative) is rejected and retried five times
-                // shorter; only when the step size underflows is it reported.
-                Err(Dopri5Error::Domain { .. }) | Err(Dopri5Error::NonFiniteDerivative { .. })
-                    if h_step * self.fac_min > 16.0 * f64::EPSILON * t.abs() && h_step * self.fac_min >= f64::MIN_POSITIVE =>
-                {
-                    self.stats.n_rejected += 1;
-                    rejected_last = true;
-                    h = h_step * self.fac_min;
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            let err = st.error_norm(self.rtol, &self.atol);
-
-            // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio.
-            let fac11 = if err.is_nan() { f64::INFINITY } else { err.powf(expo1) };
-            if err <= 1.0 {
-                let mut fac = fac11 / err_old.powf(self.beta);
-                fac = (fac / self.safety).clamp(1.0 / self.fac_max, 1.0 / self.fac_min);
-                let mut h_new = h_step / fac;
-                if rejected_last {
-                    h_new = h_new.min(h_step);
-                }
-                h_new = h_new.min(self.h_max);
-
-                let ctl = on_step(&st);
-                let mut end_here = last;
-                let t_stop = match ctl {
-                    Control::Continue => None,
-                    Control::StopAt(ts) => {
-                        if !(ts >= st.t0 && ts <= st.t1) {
-                            return Err(Dopri5Error::InvalidStop {
-                                t0: st.t0,
-                                t1: st.t1,
-                                t_stop: ts,
-                            });
-                        }
-                        stopped = true;
-                        if ts == st.t1 {
-                            end_here = true;
-                            None
-                        } else {
-                            Some(ts)
-                        }
-                    }
-                };
-                if let Some(ts) = t_stop {
-                    // Redo from (t, y) to exactly ts; the controller state
-                    // is left as it was before this step.
-                    target = ts;
-                    if ts == t {
-                        return Ok(SegmentEnd { t, y, h_next: h, stopped });
-                    }
-                    // The shortened step is at most h_step long; keep h.
-                    continue;
-                }
-                self.stats.n_accepted += 1;
-                err_old = err.max(1e-4);
-                rejected_last = false;
-                t = t1;
-                y = st.y1;
-                f0 = st.f1();
-                if end_here {
-                    let h_next = if h_step < h { h_new.max(h) } else { h_new };
-                    return Ok(SegmentEnd { t, y, h_next: h_next.min(self.h_max), stopped });
-                }
-                h = h_new;
-            } else {
+    /// Takes the result of the attempt `at` (its stages evaluated from
+    /// `seg.t`, `seg.y`, `seg.f0`): error test, step-size control, the
+    /// callback on an accepted step. `Some` when the segment has ended.
+    pub fn conclude<Er, CB>(
+        &mut self,
+        seg: &mut Segment<N>,
+        at: &Attempt,
+        st: Result<Step<N>, Dopri5Error<Er>>,
+        on_step: &mut CB,
+    ) -> Result<Option<SegmentEnd<N>>, Dopri5Error<Er>>
+    where
+        CB: FnMut(&Step<N>) -> Control,
+    {
+        let (t, t1, last) = (seg.t, at.t1, at.last);
+        let h_step = t1 - t;
+        let st = match st {
+            Ok(st) => st,
+            // A trial step whose stages leave the domain (or give a
+            // non-finite derivative) is rejected and retried five times
+            // shorter; only when the step size underflows is it reported.
+            Err(Dopri5Error::Domain { .. }) | Err(Dopri5Error::NonFiniteDerivative { .. })
+                if h_step * self.fac_min > 16.0 * f64::EPSILON * t.abs() && h_step * self.fac_min >= f64::MIN_POSITIVE =>
+            {
                 self.stats.n_rejected += 1;
-                rejected_last = true;
-                let fac = (fac11 / self.safety).min(1.0 / self.fac_min);
-                h = h_step / fac;
+                seg.rejected_last = true;
+                seg.h = h_step * self.fac_min;
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
+        let err = st.error_norm(self.rtol, &self.atol);
+        let h = seg.h;
+
+        // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio.
+        let expo1 = 0.2 - 0.75 * self.beta;
+        let fac11 = if err.is_nan() { f64::INFINITY } else { err.powf(expo1) };
+        if err <= 1.0 {
+            let mut fac = fac11 / seg.err_old.powf(self.beta);
+            fac = (fac / self.safety).clamp(1.0 / self.fac_max, 1.0 / self.fac_min);
+            let mut h_new = h_step / fac;
+            if seg.rejected_last {
+                h_new = h_new.min(h_step);
+            }
+            h_new = h_new.min(self.h_max);
+
+            let ctl = on_step(&st);
+            let mut end_here = last;
+            let t_stop = match ctl {
+                Control::Continue => None,
+                Control::StopAt(ts) => {
+                    if !(ts >= st.t0 && ts <= st.t1) {
+                        return Err(Dopri5Error::InvalidStop { t0: st.t0, t1: st.t1, t_stop: ts });
+                    }
+                    seg.stopped = true;
+                    if ts == st.t1 {
+                        end_here = true;
+                        None
+                    } else {
+                        Some(ts)
+                    }
+                }
+            };
+            if let Some(ts) = t_stop {
+                // Redo from (t, y) to exactly ts; the controller state
+                // is left as it was before this step.
+                seg.target = ts;
+                if ts == t {
+                    return Ok(Some(SegmentEnd { t, y: seg.y, h_next: h, stopped: seg.stopped }));
+                }
+                // The shortened step is at most h_step long; keep h.
+                return Ok(None);
+            }
+            self.stats.n_accepted += 1;
+            seg.err_old = err.max(1e-4);
+            seg.rejected_last = false;
+            seg.t = t1;
+            seg.y = st.y1;
+            seg.f0 = st.f1();
+            if end_here {
+                let h_next = if h_step < h { h_new.max(h) } else { h_new };
+                return Ok(Some(SegmentEnd { t: t1, y: seg.y, h_next: h_next.min(self.h_max), stopped: seg.stopped }));
+            }
+            seg.h = h_new;
+        } else {
+            self.stats.n_rejected += 1;
+            seg.rejected_last = true;
+            let fac = (fac11 / self.safety).min(1.0 / self.fac_min);
+            seg.h = h_step / fac;
+        }
+        Ok(None)
+    }
+}
+
+/// How [`Dopri5::begin_segment`] starts a segment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Begin<const N: usize> {
+    /// `t_end == t0`: nothing to integrate.
+    Empty(SegmentEnd<N>),
+    Segment(Segment<N>),
+}
+
+/// A segment in progress (see [`Dopri5::integrate_segment`], which is
+/// [`Dopri5::begin_segment`], then [`Dopri5::propose`], the stages and
+/// [`Dopri5::conclude`] until it ends). The stages of an [`Attempt`] are
+/// those of [`Dopri5::step`] from `(t, y, f0)`; [`step_lanes`] computes
+/// them for several segments at once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment<const N: usize> {
+    /// Time, state and derivative reached (the last accepted step's end).
+    pub t: f64,
+    pub y: [f64; N],
+    pub f0: [f64; N],
+    /// Proposed step size.
+    pub h: f64,
+    /// Where the segment ends: `t_end`, or a stop time.
+    target: f64,
+    err_old: f64,
+    rejected_last: bool,
+    n_attempts: u64,
+    stopped: bool,
+}
+
+/// A step to try: from `t0` to `t1`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Attempt {
+    pub t0: f64,
+    pub t1: f64,
+    /// It ends on the segment's target.
+    last: bool,
+}
+
+/// [`Dopri5::step`] for `L` independent problems at once, the stages of
+/// each computed with the same operations in the same order (so each gets
+/// the same bits as from `step`). `f` evaluates all lanes at once: times,
+/// states, and it writes the derivatives; lane `i` of `f`'s output is used
+/// only while `live[i]`. A lane whose derivative is reported invalid
+/// (`f` returns `false` for it) or not finite ends with that error at the
+/// stage, as `step` would. `n_fev[i]` counts lane `i`'s evaluations.
+#[allow(clippy::type_complexity)]
+#[inline(always)]
+pub fn step_lanes<const N: usize, const L: usize, Er, F>(
+    f: &mut F,
+    live: &[bool; L],
+    t0: &[f64; L],
+    y0: &[[f64; N]; L],
+    f0: &[[f64; N]; L],
+    t1: &[f64; L],
+    n_fev: &mut [u64; L],
+) -> [Option<Result<Step<N>, Dopri5Error<Er>>>; L]
+where
+    F: FnMut(&[f64; L], &[[f64; N]; L], &mut [[f64; N]; L]) -> [Option<Er>; L],
+{
+    let mut k = [[[0.0; N]; 7]; L];
+    let mut h = [0.0; L];
+    let mut failed: [Option<Dopri5Error<Er>>; L] = std::array::from_fn(|_| None);
+    let mut alive = *live;
+    for i in 0..L {
+        h[i] = t1[i] - t0[i];
+        k[i][0] = f0[i];
+    }
+    let mut yi = [[0.0; N]; L];
+    let mut ts = [0.0; L];
+    let mut d = [[0.0; N]; L];
+    for s in 1..7 {
+        for i in 0..L {
+            for n in 0..N {
+                let mut acc = 0.0;
+                for j in 0..s {
+                    acc += A[s][j] * k[i][j][n];
+                }
+                yi[i][n] = y0[i][n] + h[i] * acc;
+            }
+            // The last stage is evaluated exactly at t1 (c_6 = c_7 = 1).
+            ts[i] = if s >= 5 { t1[i] } else { t0[i] + C[s] * h[i] };
+        }
+        let errs = f(&ts, &yi, &mut d);
+        for (i, e) in errs.into_iter().enumerate() {
+            if !alive[i] {
+                continue;
+            }
+            n_fev[i] += 1;
+            if let Some(error) = e {
+                failed[i] = Some(Dopri5Error::Domain { t: ts[i], error });
+                alive[i] = false;
+            } else if !d[i].iter().all(|v| v.is_finite()) {
+                failed[i] = Some(Dopri5Error::NonFiniteDerivative { t: ts[i] });
+                alive[i] = false;
+            } else {
+                k[i][s] = d[i];
             }
         }
     }
+    let mut out: [Option<Result<Step<N>, Dopri5Error<Er>>>; L] = std::array::from_fn(|_| None);
+    for i in 0..L {
+        if !live[i] {
+            continue;
+        }
+        if let Some(e) = failed[i].take() {
+            out[i] = Some(Err(e));
+            continue;
+        }
+        // Stage 7 was evaluated at Y_7 = y0 + h Σ a_7j k_j = y1 (FSAL): yi of the last stage.
+        let mut err = [0.0; N];
+        for n in 0..N {
+            let mut acc = 0.0;
+            for j in 0..7 {
+                acc += E[j] * k[i][j][n];
+            }
+            err[n] = h[i] * acc;
+        }
+        out[i] = Some(Ok(Step { t0: t0[i], t1: t1[i], h: h[i], y0: y0[i], y1: yi[i], k: k[i], err }));
+    }
+    out
 }
