@@ -129,7 +129,7 @@ def test_default_initial_state_is_isometric():
 
 def test_batch_equals_single_solves_bit_for_bit():
     rng = np.random.default_rng(5)
-    n = 12
+    n = 40  # more than the core's 16 lanes: muscles are integrated in lockstep, lanes refilled
     f0 = 3549.0 * rng.uniform(0.8, 1.2, n)
     params = SOLEUS.replace(max_isometric_force=f0, optimal_fiber_length=0.05 * rng.uniform(0.9, 1.1, n))
     times = np.linspace(0, 0.5, 26)
@@ -141,7 +141,7 @@ def test_batch_equals_single_solves_bit_for_bit():
     assert batch1.tendon_force.shape == (n, t.size)
     for k in ("activation", "fiber_length", "tendon_force", "fiber_velocity"):
         assert np.array_equal(batch1[k], batch2[k])
-    for i in (0, 7):
+    for i in (0, 7, 23, 39):
         one = thelen.simulate(params[i], t, exc.row(i), lmt.row(i))
         for k in ("activation", "fiber_length", "tendon_force"):
             assert np.array_equal(one[k], batch1[k][i]), k

@@ -290,55 +290,85 @@ pub fn simulate_many(
     let nt = t_out.len();
     assert!(out.iter().all(|o| o.len() == jobs.len() * nt));
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
-    let run = |(i, job): (usize, &Job)| {
-            let ptrs = &ptrs;
-            let write = |q: usize, j: usize, v: f64| {
-                // SAFETY: row i belongs to this task only.
-                unsafe { *ptrs[q].0.add(i * nt + j) = v };
+    // the states of muscle i at the output times, then every output quantity
+    let write_row = |i: usize, job: &Job, sol: &simulate::Solution| {
+        let ptrs = &ptrs;
+        let write = |q: usize, j: usize, v: f64| {
+            // SAFETY: row i belongs to this task only.
+            unsafe { *ptrs[q].0.add(i * nt + j) = v };
+        };
+        let exc = &job.inputs.excitation;
+        let mtu = &job.inputs.mtu_length;
+        let m = muscle::Muscle::new(&job.params);
+        for j in 0..nt {
+            let t = t_out[j];
+            let (a, lm) = (sol.activation[j], sol.fiber_length[j]);
+            let (u, lmt, vmt) = (exc.value(t), mtu.value(t), mtu.derivative(t));
+            write(0, j, a);
+            write(1, j, lm);
+            write(2, j, u);
+            write(3, j, lmt);
+            write(4, j, vmt);
+            let vals = if a.is_nan() || lm.is_nan() {
+                [f64::NAN; 17]
+            } else {
+                let mut o = muscle::evaluate_muscle(&m, a, lm, lmt, u, vmt);
+                if o.cos_pennation == 0.0 && o.fiber_velocity < 0.0 {
+                    // as integrated: the fiber never shortens below the muscle width
+                    o.fiber_velocity = 0.0;
+                    o.norm_fiber_velocity = 0.0;
+                }
+                o.to_array()
             };
-            let sol = match initial_state(job, t_out[0]) {
-                Ok(y0) => simulate::simulate(&job.params, &job.inputs, t_out, y0, &job.options),
-                Err(e) => simulate::Solution {
-                    activation: vec![f64::NAN; nt],
-                    fiber_length: vec![f64::NAN; nt],
-                    stats: simulate::Stats::default(),
-                    status: Err(e),
-                },
-            };
-            let exc = &job.inputs.excitation;
-            let mtu = &job.inputs.mtu_length;
-            let m = muscle::Muscle::new(&job.params);
-            for j in 0..nt {
-                let t = t_out[j];
-                let (a, lm) = (sol.activation[j], sol.fiber_length[j]);
-                let (u, lmt, vmt) = (exc.value(t), mtu.value(t), mtu.derivative(t));
-                write(0, j, a);
-                write(1, j, lm);
-                write(2, j, u);
-                write(3, j, lmt);
-                write(4, j, vmt);
-                let vals = if a.is_nan() || lm.is_nan() {
-                    [f64::NAN; 17]
-                } else {
-                    let mut o = muscle::evaluate_muscle(&m, a, lm, lmt, u, vmt);
-                    if o.cos_pennation == 0.0 && o.fiber_velocity < 0.0 {
-                        // as integrated: the fiber never shortens below the muscle width
-                        o.fiber_velocity = 0.0;
-                        o.norm_fiber_velocity = 0.0;
-                    }
-                    o.to_array()
-                };
-                for (k, v) in vals.iter().enumerate() {
-                    write(5 + k, j, *v);
+            for (k, v) in vals.iter().enumerate() {
+                write(5 + k, j, *v);
+            }
+        }
+    };
+    // A chunk of jobs: the start states, then the muscles that have one
+    // integrated side by side (`simulate::simulate_many`).
+    let run_chunk = |start: usize, end: usize| -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
+        let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> =
+            (start..end).map(|_| (simulate::Stats::default(), Ok(()))).collect();
+        let mut lane_jobs = Vec::with_capacity(end - start);
+        let mut index = Vec::with_capacity(end - start);
+        for i in start..end {
+            let job = &jobs[i];
+            match initial_state(job, t_out[0]) {
+                Ok(y0) => {
+                    lane_jobs.push((muscle::Muscle::new(&job.params), job.inputs, y0, job.options));
+                    index.push(i);
+                }
+                Err(e) => {
+                    let sol = simulate::Solution {
+                        activation: vec![f64::NAN; nt],
+                        fiber_length: vec![f64::NAN; nt],
+                        stats: simulate::Stats::default(),
+                        status: Err(e),
+                    };
+                    write_row(i, job, &sol);
+                    status[i - start] = (sol.stats, sol.status);
                 }
             }
-            (sol.stats, sol.status)
+        }
+        simulate::simulate_many(&lane_jobs, t_out, |k, sol| {
+            let i = index[k];
+            write_row(i, &jobs[i], &sol);
+            status[i - start] = (sol.stats, sol.status);
+        });
+        status
     };
-    if jobs.len() == 1 {
-        // one muscle: solve it here, without waking the thread pool
-        return jobs.iter().enumerate().map(run).collect();
+    let n = jobs.len();
+    let threads = rayon::current_num_threads().max(1);
+    // a few chunks per thread (load balance), each large enough to keep the lanes full
+    let chunk = n.div_ceil(4 * threads).max(4 * simulate::LANES);
+    if n <= chunk {
+        // one chunk: run it here, without waking the thread pool
+        return run_chunk(0, n);
     }
-    jobs.par_iter().enumerate().map(run).collect()
+    let starts: Vec<usize> = (0..n).step_by(chunk).collect();
+    let parts: Vec<Vec<_>> = starts.into_par_iter().map(|s| run_chunk(s, (s + chunk).min(n))).collect();
+    parts.into_iter().flatten().collect()
 }
 
 /// The isometric fiber length of `n` (activation, muscle-tendon length)

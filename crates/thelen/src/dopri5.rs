@@ -682,7 +682,7 @@ impl<const N: usize> Dopri5<N> {
             f0,
             h,
             target: t_end,
-            err_old: 1e-4,
+            ln_err_old: 1e-4f64.ln(),
             rejected_last: false,
             n_attempts: 0,
             stopped: false,
@@ -741,11 +741,13 @@ impl<const N: usize> Dopri5<N> {
         let err = st.error_norm(self.rtol, &self.atol);
         let h = seg.h;
 
-        // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio.
+        // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio =
+        // err^expo1 / err_old^beta, as exp(expo1 ln err - beta ln err_old)
+        // (one logarithm and one exponential a step instead of two powers).
         let expo1 = 0.2 - 0.75 * self.beta;
-        let fac11 = if err.is_nan() { f64::INFINITY } else { err.powf(expo1) };
+        let ln_err = err.ln();
         if err <= 1.0 {
-            let mut fac = fac11 / seg.err_old.powf(self.beta);
+            let mut fac = (expo1 * ln_err - self.beta * seg.ln_err_old).exp();
             fac = (fac / self.safety).clamp(1.0 / self.fac_max, 1.0 / self.fac_min);
             let mut h_new = h_step / fac;
             if seg.rejected_last {
@@ -781,7 +783,7 @@ impl<const N: usize> Dopri5<N> {
                 return Ok(None);
             }
             self.stats.n_accepted += 1;
-            seg.err_old = err.max(1e-4);
+            seg.ln_err_old = if err > 1e-4 { ln_err } else { 1e-4f64.ln() };
             seg.rejected_last = false;
             seg.t = t1;
             seg.y = st.y1;
@@ -794,6 +796,7 @@ impl<const N: usize> Dopri5<N> {
         } else {
             self.stats.n_rejected += 1;
             seg.rejected_last = true;
+            let fac11 = if err.is_nan() { f64::INFINITY } else { (expo1 * ln_err).exp() };
             let fac = (fac11 / self.safety).min(1.0 / self.fac_min);
             seg.h = h_step / fac;
         }
@@ -824,7 +827,8 @@ pub struct Segment<const N: usize> {
     pub h: f64,
     /// Where the segment ends: `t_end`, or a stop time.
     target: f64,
-    err_old: f64,
+    /// ln of the last accepted step's error norm (at least 1e-4).
+    ln_err_old: f64,
     rejected_last: bool,
     n_attempts: u64,
     stopped: bool,
@@ -839,16 +843,28 @@ pub struct Attempt {
     last: bool,
 }
 
+/// The right-hand side of `L` independent problems, evaluated together
+/// (see [`step_lanes`]), one array per component. A trait rather than a
+/// closure so that it is inlined, and vectorized, where [`step_lanes`] is.
+pub trait LaneRhs<const N: usize, const L: usize> {
+    type Error;
+    /// Writes component `n` of `f(t_i, y_i)` into `d[n][i]` for every lane
+    /// (`y[n][i]`: component `n` of lane `i`); `false` where the state is
+    /// outside the domain of `f`.
+    fn eval(&mut self, t: &[f64; L], y: &[[f64; L]; N], d: &mut [[f64; L]; N]) -> [bool; L];
+    /// The error reported for lane `i`'s state `y` outside the domain.
+    fn domain_error(&self, i: usize, y: &[f64; N]) -> Self::Error;
+}
+
 /// [`Dopri5::step`] for `L` independent problems at once, the stages of
 /// each computed with the same operations in the same order (so each gets
-/// the same bits as from `step`). `f` evaluates all lanes at once: times,
-/// states, and it writes the derivatives; lane `i` of `f`'s output is used
-/// only while `live[i]`. A lane whose derivative is reported invalid
-/// (`f` returns `false` for it) or not finite ends with that error at the
-/// stage, as `step` would. `n_fev[i]` counts lane `i`'s evaluations.
+/// the same bits as from `step`). Lane `i` of `f`'s output is used only
+/// while `live[i]`. A lane whose state leaves the domain of `f`, or whose
+/// derivative is not finite, ends with that error at the stage, as `step`
+/// would. `n_fev[i]` counts lane `i`'s evaluations.
 #[allow(clippy::type_complexity)]
 #[inline(always)]
-pub fn step_lanes<const N: usize, const L: usize, Er, F>(
+pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
     f: &mut F,
     live: &[bool; L],
     t0: &[f64; L],
@@ -856,51 +872,55 @@ pub fn step_lanes<const N: usize, const L: usize, Er, F>(
     f0: &[[f64; N]; L],
     t1: &[f64; L],
     n_fev: &mut [u64; L],
-) -> [Option<Result<Step<N>, Dopri5Error<Er>>>; L]
-where
-    F: FnMut(&[f64; L], &[[f64; N]; L], &mut [[f64; N]; L]) -> [Option<Er>; L],
-{
-    let mut k = [[[0.0; N]; 7]; L];
+) -> [Option<Result<Step<N>, Dopri5Error<F::Error>>>; L] {
+    // k[stage][component][lane]: the lane index innermost, so that it vectorizes
+    let mut k = [[[0.0; L]; N]; 7];
     let mut h = [0.0; L];
-    let mut failed: [Option<Dopri5Error<Er>>; L] = std::array::from_fn(|_| None);
+    let mut y0s = [[0.0; L]; N];
+    let mut failed: [Option<Dopri5Error<F::Error>>; L] = std::array::from_fn(|_| None);
     let mut alive = *live;
     for i in 0..L {
         h[i] = t1[i] - t0[i];
-        k[i][0] = f0[i];
+        for n in 0..N {
+            k[0][n][i] = f0[i][n];
+            y0s[n][i] = y0[i][n];
+        }
     }
-    let mut yi = [[0.0; N]; L];
+    let mut yi = [[0.0; L]; N];
     let mut ts = [0.0; L];
-    let mut d = [[0.0; N]; L];
+    let mut d = [[0.0; L]; N];
     for s in 1..7 {
-        for i in 0..L {
-            for n in 0..N {
+        for n in 0..N {
+            for i in 0..L {
                 let mut acc = 0.0;
                 for j in 0..s {
-                    acc += A[s][j] * k[i][j][n];
+                    acc += A[s][j] * k[j][n][i];
                 }
-                yi[i][n] = y0[i][n] + h[i] * acc;
+                yi[n][i] = y0s[n][i] + h[i] * acc;
             }
+        }
+        for i in 0..L {
             // The last stage is evaluated exactly at t1 (c_6 = c_7 = 1).
             ts[i] = if s >= 5 { t1[i] } else { t0[i] + C[s] * h[i] };
         }
-        let errs = f(&ts, &yi, &mut d);
-        for (i, e) in errs.into_iter().enumerate() {
+        let ok = f.eval(&ts, &yi, &mut d);
+        k[s] = d;
+        for i in 0..L {
             if !alive[i] {
                 continue;
             }
             n_fev[i] += 1;
-            if let Some(error) = e {
-                failed[i] = Some(Dopri5Error::Domain { t: ts[i], error });
+            if !ok[i] {
+                let y: [f64; N] = std::array::from_fn(|n| yi[n][i]);
+                failed[i] = Some(Dopri5Error::Domain { t: ts[i], error: f.domain_error(i, &y) });
                 alive[i] = false;
-            } else if !d[i].iter().all(|v| v.is_finite()) {
+            } else if !(0..N).all(|n| d[n][i].is_finite()) {
                 failed[i] = Some(Dopri5Error::NonFiniteDerivative { t: ts[i] });
                 alive[i] = false;
-            } else {
-                k[i][s] = d[i];
             }
         }
     }
-    let mut out: [Option<Result<Step<N>, Dopri5Error<Er>>>; L] = std::array::from_fn(|_| None);
+    let mut out: [Option<Result<Step<N>, Dopri5Error<F::Error>>>; L] = std::array::from_fn(|_| None);
     for i in 0..L {
         if !live[i] {
             continue;
@@ -911,14 +931,17 @@ where
         }
         // Stage 7 was evaluated at Y_7 = y0 + h Σ a_7j k_j = y1 (FSAL): yi of the last stage.
         let mut err = [0.0; N];
+        let mut kl = [[0.0; N]; 7];
         for n in 0..N {
             let mut acc = 0.0;
             for j in 0..7 {
-                acc += E[j] * k[i][j][n];
+                acc += E[j] * k[j][n][i];
+                kl[j][n] = k[j][n][i];
             }
             err[n] = h[i] * acc;
         }
-        out[i] = Some(Ok(Step { t0: t0[i], t1: t1[i], h: h[i], y0: y0[i], y1: yi[i], k: k[i], err }));
+        let y1 = std::array::from_fn(|n| yi[n][i]);
+        out[i] = Some(Ok(Step { t0: t0[i], t1: t1[i], h: h[i], y0: y0[i], y1, k: kl, err }));
     }
     out
 }

@@ -6,13 +6,14 @@
 //!
 //! One file per concept: `params`, `curves`, `muscle`, `equilibrium`,
 //! `dopri5` (the integrator), `batch` (rayon over independent muscles),
-//! `error`.
+//! `lanes` (many muscles side by side, vectorized), `error`.
 
 pub mod batch;
 pub mod curves;
 pub mod dopri5;
 pub mod equilibrium;
 pub mod error;
+pub mod lanes;
 pub mod muscle;
 pub mod params;
 pub mod signal;

@@ -18,20 +18,32 @@
 //!   [`SWITCH_TOL`] is treated as having no sign (the trajectory is then on
 //!   the kink to roundoff, where stepping over it costs nothing): this keeps
 //!   an isometric fiber (F^CE = Fa to roundoff) from chattering.
+//! * Many muscles are integrated in lockstep ([`simulate_many`]): each
+//!   keeps its own steps, segments and events, and the stages of their step
+//!   attempts are evaluated together by `lanes::MuscleLanes::rates`, which
+//!   the compiler vectorizes. Its arithmetic is `muscle::fiber_kinetics`'s
+//!   with `lanes::exp_polynomial` for `exp` (within 2 ulp), so the
+//!   right-hand side integrated agrees with `muscle::derivatives` to about
+//!   1e-13 relative (1e-10 in the secant extrapolations of the inverse
+//!   force-velocity relation, which divide by 1e-6), far below any
+//!   tolerance; a muscle gets the same bits alone ([`simulate`]) as in any
+//!   batch, on any thread. The outputs at the requested times are computed
+//!   by `muscle::evaluate` from the integrated states.
 //! * At lM = w (pennation pi/2) the seed-reading's rule makes the fiber
 //!   follow the muscle-tendon speed; when that would shorten it further, its
 //!   velocity is set to zero: the fiber length never goes below the muscle
 //!   width. The event lM = w lands the state exactly on w.
 
 use crate::curves::{EPSILON, EXTRAP};
-use crate::dopri5::{Control, Dopri5, Dopri5Error, Step};
+use crate::dopri5::{step_lanes, Attempt, LaneRhs, Begin, Control, Dopri5, Dopri5Error, Segment, SegmentEnd, Step};
+use crate::lanes::{MuscleLanes, PieceLanes};
 use crate::error::ThelenError;
 use crate::muscle::{self, Muscle};
 use crate::params::MuscleParams;
 use crate::signal::Signal;
 
 /// Number of switching functions.
-pub const NSWITCH: usize = 10;
+pub use crate::lanes::NSWITCH;
 
 /// |g| below this (in each function's natural units) has no sign.
 pub const SWITCH_TOL: f64 = 1e-10;
@@ -162,176 +174,439 @@ fn sign(g: f64) -> i8 {
 /// `t_out[0]` and return its states at every `t_out`.
 ///
 /// `t_out` must be strictly increasing and inside both signals' spans
-/// (checked by the caller).
+/// (checked by the caller). This is [`simulate_many`] with one muscle: the
+/// same numbers, bit for bit.
 pub fn simulate(p: &MuscleParams, inputs: &Inputs, t_out: &[f64], initial: [f64; 2], opts: &Options) -> Solution {
-    let n_out = t_out.len();
-    let mut sol = Solution {
-        activation: vec![f64::NAN; n_out],
-        fiber_length: vec![f64::NAN; n_out],
-        stats: Stats::default(),
-        status: Ok(()),
-    };
-    if n_out == 0 {
-        return sol;
+    let mut out = None;
+    simulate_lanes::<1, _>(&[(Muscle::new(p), *inputs, initial, *opts)], t_out, |_, sol| out = Some(sol));
+    out.expect("one job, one solution")
+}
+
+/// One muscle's simulation for [`simulate_many`]: the muscle, its inputs,
+/// its initial (activation, fiber length) and options.
+pub type Job<'a> = (Muscle, Inputs<'a>, [f64; 2], Options);
+
+/// The number of muscles [`simulate_many`] integrates side by side.
+pub const LANES: usize = 16;
+
+/// Integrate every job over `t_out`, handing each muscle's solution to
+/// `emit` (job index, solution) as it finishes.
+///
+/// Up to [`LANES`] muscles are integrated in lockstep: each keeps its own
+/// adaptive steps, segments and events (a `Run` per muscle, on
+/// [`Dopri5::propose`] / [`Dopri5::conclude`]), and the stages of their step
+/// attempts are evaluated together by [`step_lanes`] on
+/// [`MuscleLanes::rates`], which the compiler vectorizes. A muscle that ends
+/// makes room for the next job. A lane's arithmetic does not depend on the
+/// other lanes: every muscle gets the same bits as alone ([`simulate`]).
+pub fn simulate_many<F: FnMut(usize, Solution)>(jobs: &[Job], t_out: &[f64], emit: F) {
+    if jobs.len() < 4 {
+        return simulate_lanes::<1, F>(jobs, t_out, emit);
     }
-    let m = Muscle::new(p);
-    let width = m.muscle_width;
-    let (t_start, t_end) = (t_out[0], t_out[n_out - 1]);
-    sol.activation[0] = initial[0];
-    sol.fiber_length[0] = initial[1];
-
-    // Segment ends: every knot strictly inside (t_start, t_end), then t_end.
-    let mut knots: Vec<f64> = inputs
-        .excitation
-        .knots()
-        .iter()
-        .chain(inputs.mtu_length.knots().iter())
-        .copied()
-        .filter(|&t| t > t_start && t < t_end)
-        .collect();
-    knots.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    knots.dedup();
-    knots.push(t_end);
-
-    let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
-    solver.h_max = opts.h_max;
-    solver.max_steps = opts.max_steps;
-
-    let mut t = t_start;
-    let mut y = initial;
-    let mut h_next = 0.0;
-    let mut next_out = 1usize; // next output index to fill
-    let exc = inputs.excitation;
-    let mtu = inputs.mtu_length;
-
-    for &tb in &knots {
-        if !(tb > t) {
-            continue;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F (checked above).
+            return unsafe { simulate_avx512(jobs, t_out, emit) };
         }
-        sol.stats.n_segments += 1;
-        let ku = exc.piece_in(t, tb);
-        let kl = mtu.piece_in(t, tb);
-        let u_at = |s: f64| exc.value_in(ku, s);
-        let lmt_at = |s: f64| mtu.value_in(kl, s);
-        // The last evaluation's switching functions: the integrator's last
-        // stage is f(t1, y1) (FSAL), so after a step they are those of its end.
-        let last = std::cell::Cell::new((f64::NAN, [f64::NAN; 2], f64::NAN, None::<muscle::Kinetics>));
-        let rhs = |s: f64, y: &[f64; 2]| -> Result<[f64; 2], ThelenError> {
-            let (a, lm) = (y[0], y[1]);
-            if !(lm > 0.0) || !lm.is_finite() || !a.is_finite() {
-                return Err(ThelenError::InvalidInput { field: "fiber_length", value: lm, expected: "finite and > 0 m during the simulation" });
-            }
-            let u = u_at(s);
-            let da = muscle::activation_rate(u, a, p.activation_time_constant, p.deactivation_time_constant);
-            let kin = muscle::fiber_kinetics(&m, a, lm, lmt_at(s), mtu.derivative_in(kl, s));
-            if opts.events {
-                last.set((s, *y, u, Some(kin)));
-            }
-            let mut dl = kin.fiber_velocity;
-            if lm <= width && dl < 0.0 {
-                dl = 0.0; // the fiber never shortens below the muscle width
-            }
-            Ok([da, dl])
-        };
-        let g_at = |s: f64, y: &[f64; 2]| {
-            let (ls, ly, lu, lk) = last.get();
-            if let (true, Some(k)) = (ls == s && ly == *y, lk) {
-                switches_of(&m, lu, y[0], y[1], &k)
-            } else {
-                switches(&m, u_at(s), y[0], y[1], lmt_at(s))
-            }
-        };
-
-        // Signs at the start of the segment (the inputs may have jumped here).
-        let g0 = g_at(t, &y);
-        let mut signs = [0i8; NSWITCH];
-        for k in 0..NSWITCH {
-            signs[k] = sign(g0[k]);
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (checked above).
+            return unsafe { simulate_avx2(jobs, t_out, emit) };
         }
+    }
+    simulate_lanes::<LANES, F>(jobs, t_out, emit)
+}
 
-        loop {
-            let mut pending: Option<(usize, f64, i8)> = None;
-            let mut landed: Option<usize> = None;
-            let out = &mut sol;
-            let signs_ref = &mut signs;
-            let on_step = |st: &Step<2>| -> Control {
-                if opts.events {
-                    let g1 = g_at(st.t1, &st.y1);
-                    let mut first: Option<(usize, f64, i8)> = None;
-                    for k in 0..NSWITCH {
-                        let s0 = signs_ref[k];
-                        if s0 == 0 || pending.map(|(pk, pt, _)| pk == k && pt == st.t1).unwrap_or(false) {
-                            continue;
-                        }
-                        if sign(g1[k]) == -s0 {
-                            let phi = |tt: f64| s0 as f64 * g_at(tt, &st.dense(tt))[k] + SWITCH_TOL;
-                            let phi0 = s0 as f64 * g_at(st.t0, &st.y0)[k] + SWITCH_TOL;
-                            if !(phi0 > 0.0) {
-                                continue; // already past the kink at the step's start
-                            }
-                            let phi1 = s0 as f64 * g1[k] + SWITCH_TOL;
-                            let hi = locate(phi, st.t0, st.t1, phi0, phi1);
-                            if first.map(|(_, ft, _)| hi < ft).unwrap_or(true) {
-                                first = Some((k, hi, s0));
-                            }
-                        }
+// The same code compiled for wider vectors. No fused multiply-add is enabled
+// and none is written, so every path gives the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn simulate_avx512<F: FnMut(usize, Solution)>(jobs: &[Job], t_out: &[f64], emit: F) {
+    simulate_lanes::<LANES, F>(jobs, t_out, emit)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn simulate_avx2<F: FnMut(usize, Solution)>(jobs: &[Job], t_out: &[f64], emit: F) {
+    simulate_lanes::<LANES, F>(jobs, t_out, emit)
+}
+
+#[inline(always)]
+fn simulate_lanes<const L: usize, F: FnMut(usize, Solution)>(jobs: &[Job], t_out: &[f64], mut emit: F) {
+    let mut runs: [Option<Run>; L] = std::array::from_fn(|_| None);
+    let mut ml = MuscleLanes::<L>::default();
+    let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
+    let mut next_job = 0usize;
+    loop {
+        // every lane to its next step attempt; ended muscles make room for new ones
+        let mut any = false;
+        for i in 0..L {
+            loop {
+                if runs[i].is_none() {
+                    if next_job == jobs.len() {
+                        // idle: a harmless state (normal numbers throughout)
+                        let (_, (u, l)) = ml.benign_state(i);
+                        ul.set_constant(i, u);
+                        ll.set_constant(i, l);
+                        break;
                     }
-                    if let Some((k, te, s0)) = first {
-                        if te < st.t1 && te > st.t0 {
-                            pending = Some((k, te, s0));
-                            return Control::StopAt(te);
-                        }
-                    }
-                    // accepted: update the signs that are defined at the step's end
-                    for k in 0..NSWITCH {
-                        let s1 = sign(g1[k]);
-                        if s1 != 0 {
-                            signs_ref[k] = s1;
-                        }
-                    }
-                    if let Some((k, te, s0)) = pending {
-                        if te == st.t1 {
-                            signs_ref[k] = -s0; // on the kink: from here on, the new side
-                            landed = Some(k);
-                        }
-                    }
+                    let (m, inputs, initial, opts) = jobs[next_job];
+                    ml.set(i, &m);
+                    runs[i] = Some(Run::new(next_job, m, inputs, t_out, initial, opts));
+                    next_job += 1;
                 }
-                // outputs in (t0, t1]
-                while next_out < n_out && t_out[next_out] <= st.t1 {
-                    let yo = st.dense(t_out[next_out]);
-                    out.activation[next_out] = yo[0];
-                    out.fiber_length[next_out] = if width > 0.0 { yo[1].max(width) } else { yo[1] };
-                    next_out += 1;
-                }
-                Control::Continue
-            };
-            let res = solver.integrate_segment(rhs, t, y, tb, h_next, on_step);
-            match res {
-                Ok(end) => {
-                    t = end.t;
-                    y = end.y;
-                    h_next = end.h_next;
-                    if end.stopped {
-                        sol.stats.n_events += 1;
-                        if landed == Some(NSWITCH - 1) && y[1] < width {
-                            y[1] = width; // the fiber has reached the muscle width
-                        }
-                        if t < tb {
-                            continue;
-                        }
+                let run = runs[i].as_mut().unwrap();
+                if run.next_attempt() {
+                    if run.pieces_changed {
+                        run.pieces_changed = false;
+                        ul.set(i, &run.exc, run.ku);
+                        ll.set(i, &run.mtu, run.kl);
                     }
+                    any = true;
                     break;
                 }
+                let run = runs[i].take().unwrap();
+                emit(run.job, run.sol);
+            }
+        }
+        if !any {
+            return;
+        }
+        // the stages of every attempt at once
+        let mut live = [false; L];
+        let (mut t0, mut t1) = ([0.0; L], [0.0; L]);
+        let (mut y0, mut f0) = ([[0.0; 2]; L], [[0.0; 2]; L]);
+        for i in 0..L {
+            match &runs[i] {
+                Some(r) => {
+                    let (seg, at) = (r.seg.as_ref().unwrap(), r.attempt.as_ref().unwrap());
+                    live[i] = true;
+                    (t0[i], t1[i], y0[i], f0[i]) = (at.t0, at.t1, seg.y, seg.f0);
+                }
+                None => {
+                    let (y, _) = ml.benign_state(i);
+                    (t0[i], t1[i], y0[i], f0[i]) = (0.0, 1e-3, y, [0.0; 2]);
+                }
+            }
+        }
+        let mut n_fev = [0u64; L];
+        let mut rhs = StageRhs { ml: &ml, ul: &ul, ll: &ll, g: [[0.0; L]; NSWITCH] };
+        let steps = step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev);
+        let g1 = rhs.g;
+        for (i, st) in steps.into_iter().enumerate() {
+            if let (Some(r), Some(st)) = (runs[i].as_mut(), st) {
+                r.solver.stats.n_fev += n_fev[i];
+                let g: [f64; NSWITCH] = std::array::from_fn(|k| g1[k][i]);
+                r.take(st, &g);
+            }
+        }
+    }
+}
+
+/// The stages' right-hand side: every lane's inputs, then [`MuscleLanes::rates`].
+struct StageRhs<'r, const L: usize> {
+    ml: &'r MuscleLanes<L>,
+    ul: &'r PieceLanes<L>,
+    ll: &'r PieceLanes<L>,
+    /// The switching functions of the last evaluation (the last stage: the step's end).
+    g: [[f64; L]; NSWITCH],
+}
+
+impl<const L: usize> LaneRhs<2, L> for StageRhs<'_, L> {
+    type Error = ThelenError;
+
+    #[inline(always)]
+    fn eval(&mut self, ts: &[f64; L], y: &[[f64; L]; 2], d: &mut [[f64; L]; 2]) -> [bool; L] {
+        let (u, _) = self.ul.eval(ts);
+        let (lmt, vmt) = self.ll.eval(ts);
+        let rt = self.ml.rates(&u, y, &lmt, &vmt);
+        *d = rt.d;
+        self.g = rt.g;
+        rt.ok
+    }
+
+    fn domain_error(&self, _: usize, y: &[f64; 2]) -> ThelenError {
+        domain_error(y[1])
+    }
+}
+
+fn domain_error(fiber_length: f64) -> ThelenError {
+    ThelenError::InvalidInput { field: "fiber_length", value: fiber_length, expected: "finite and > 0 m during the simulation" }
+}
+
+/// One muscle's simulation, advanced one step attempt at a time (see
+/// [`simulate_many`]): knot-to-knot segments, events, outputs.
+struct Run<'a> {
+    job: usize,
+    /// The muscle alone, for the evaluations outside the lockstep stages
+    /// (segment starts, event location): the same arithmetic.
+    m1: MuscleLanes<1>,
+    /// The current knot segment's input pieces, for `m1`.
+    u1: PieceLanes<1>,
+    l1: PieceLanes<1>,
+    /// The pieces changed since the lockstep driver last copied them.
+    pieces_changed: bool,
+    exc: Signal<'a>,
+    mtu: Signal<'a>,
+    t_out: &'a [f64],
+    events: bool,
+    width: f64,
+    /// Segment ends: every knot strictly inside (t_start, t_end), then t_end.
+    knots: Vec<f64>,
+    solver: Dopri5<2>,
+    sol: Solution,
+    next_out: usize,
+    t: f64,
+    y: [f64; 2],
+    h_next: f64,
+    /// Inside the knot segment ending at `tb`, with the input pieces `ku`, `kl`.
+    in_knot_segment: bool,
+    tb: f64,
+    ku: usize,
+    kl: usize,
+    signs: [i8; NSWITCH],
+    /// The integrator's current segment (from `t` to `tb` or an event) and the attempt in flight.
+    seg: Option<Segment<2>>,
+    attempt: Option<Attempt>,
+    pending: Option<(usize, f64, i8)>,
+    landed: Option<usize>,
+    done: bool,
+}
+
+impl<'a> Run<'a> {
+    fn new(job: usize, m: Muscle, inputs: Inputs<'a>, t_out: &'a [f64], initial: [f64; 2], opts: Options) -> Self {
+        let n_out = t_out.len();
+        let mut sol = Solution {
+            activation: vec![f64::NAN; n_out],
+            fiber_length: vec![f64::NAN; n_out],
+            stats: Stats::default(),
+            status: Ok(()),
+        };
+        let mut m1 = MuscleLanes::<1>::default();
+        m1.set(0, &m);
+        let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
+        solver.h_max = opts.h_max;
+        solver.max_steps = opts.max_steps;
+        let mut knots = Vec::new();
+        let (mut t, mut done) = (f64::NAN, true);
+        if n_out > 0 {
+            let (t_start, t_end) = (t_out[0], t_out[n_out - 1]);
+            sol.activation[0] = initial[0];
+            sol.fiber_length[0] = initial[1];
+            knots = inputs
+                .excitation
+                .knots()
+                .iter()
+                .chain(inputs.mtu_length.knots().iter())
+                .copied()
+                .filter(|&t| t > t_start && t < t_end)
+                .collect();
+            knots.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            knots.dedup();
+            knots.push(t_end);
+            t = t_start;
+            done = false;
+        }
+        Run {
+            job,
+            m1,
+            u1: PieceLanes::default(),
+            l1: PieceLanes::default(),
+            pieces_changed: false,
+            exc: inputs.excitation,
+            mtu: inputs.mtu_length,
+            t_out,
+            events: opts.events,
+            width: m.muscle_width,
+            knots,
+            solver,
+            sol,
+            next_out: 1,
+            t,
+            y: initial,
+            h_next: 0.0,
+            in_knot_segment: false,
+            tb: f64::NAN,
+            ku: 0,
+            kl: 0,
+            signs: [0; NSWITCH],
+            seg: None,
+            attempt: None,
+            pending: None,
+            landed: None,
+            done,
+        }
+    }
+
+    /// The derivatives and switching functions at (s, y), alone (the same
+    /// arithmetic as a lane of the lockstep stages).
+    fn rates1(&self, s: f64, y: &[f64; 2]) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
+        let (u, _) = self.u1.eval(&[s]);
+        let (lmt, vmt) = self.l1.eval(&[s]);
+        let r = self.m1.rates(&u, &[[y[0]], [y[1]]], &lmt, &vmt);
+        let g = std::array::from_fn(|k| r.g[k][0]);
+        (if r.ok[0] { Ok([r.d[0][0], r.d[1][0]]) } else { Err(domain_error(y[1])) }, g)
+    }
+
+    fn fail(&mut self, e: Dopri5Error<ThelenError>) {
+        self.sol.status = Err(integration_error(e));
+        self.finish();
+    }
+
+    fn finish(&mut self) {
+        let (sol, solver) = (&mut self.sol, &self.solver);
+        finish_stats(sol, solver);
+        self.done = true;
+    }
+
+    /// Moves on to the next step attempt (`attempt`); false when the
+    /// simulation has ended (`sol` complete, or its status an error).
+    fn next_attempt(&mut self) -> bool {
+        loop {
+            if self.done {
+                return false;
+            }
+            if self.seg.is_none() {
+                if !self.in_knot_segment {
+                    // the next knot segment: its input pieces, and the signs at its start
+                    let Some(&tb) = self.knots.iter().find(|&&tb| tb > self.t) else {
+                        self.finish();
+                        return false;
+                    };
+                    self.tb = tb;
+                    self.sol.stats.n_segments += 1;
+                    self.ku = self.exc.piece_in(self.t, tb);
+                    self.kl = self.mtu.piece_in(self.t, tb);
+                    self.u1.set(0, &self.exc, self.ku);
+                    self.l1.set(0, &self.mtu, self.kl);
+                    self.pieces_changed = true;
+                    let (_, g0) = self.rates1(self.t, &self.y);
+                    for k in 0..NSWITCH {
+                        self.signs[k] = sign(g0[k]);
+                    }
+                    self.in_knot_segment = true;
+                }
+                self.pending = None;
+                self.landed = None;
+                let (t, y, tb, h_next) = (self.t, self.y, self.tb, self.h_next);
+                let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
+                let begun = solver.begin_segment(&mut |s: f64, y: &[f64; 2]| self.rates1(s, y).0, t, y, tb, h_next);
+                self.solver = solver;
+                match begun {
+                    Ok(Begin::Segment(seg)) => self.seg = Some(seg),
+                    Ok(Begin::Empty(end)) => {
+                        self.segment_ended(end);
+                        continue;
+                    }
+                    Err(e) => {
+                        self.fail(e);
+                        return false;
+                    }
+                }
+            }
+            match self.solver.propose(self.seg.as_mut().unwrap()) {
+                Ok(at) => {
+                    self.attempt = Some(at);
+                    return true;
+                }
                 Err(e) => {
-                    sol.status = Err(integration_error(e));
-                    finish_stats(&mut sol, &solver);
-                    return sol;
+                    self.fail(e);
+                    return false;
                 }
             }
         }
     }
-    finish_stats(&mut sol, &solver);
-    sol
+
+    /// After a segment of the integrator ended (at the knot, or at an event).
+    fn segment_ended(&mut self, end: SegmentEnd<2>) {
+        self.seg = None;
+        self.t = end.t;
+        self.y = end.y;
+        self.h_next = end.h_next;
+        if end.stopped {
+            self.sol.stats.n_events += 1;
+            if self.landed == Some(NSWITCH - 1) && self.y[1] < self.width {
+                self.y[1] = self.width; // the fiber has reached the muscle width
+            }
+            if self.t < self.tb {
+                return; // on in the same knot segment
+            }
+        }
+        self.in_knot_segment = false;
+    }
+
+    /// Takes the stages of the attempt in flight; `g1` are the switching
+    /// functions at its end (the last stage, FSAL).
+    fn take(&mut self, st: Result<Step<2>, Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
+        let at = self.attempt.take().unwrap();
+        let mut seg = self.seg.take().unwrap();
+        let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
+        let concluded = {
+            let this = &mut *self;
+            let mut on_step = |st: &Step<2>| this.on_step(st, g1);
+            solver.conclude(&mut seg, &at, st, &mut on_step)
+        };
+        self.solver = solver;
+        match concluded {
+            Ok(None) => self.seg = Some(seg),
+            Ok(Some(end)) => self.segment_ended(end),
+            Err(e) => self.fail(e),
+        }
+    }
+
+    /// An accepted step: events (a kink inside it stops the step there), outputs.
+    fn on_step(&mut self, st: &Step<2>, g1: &[f64; NSWITCH]) -> Control {
+        if self.events {
+            let g_at = |s: f64, y: &[f64; 2]| self.rates1(s, y).1;
+            let mut first: Option<(usize, f64, i8)> = None;
+            for k in 0..NSWITCH {
+                let s0 = self.signs[k];
+                if s0 == 0 || self.pending.map(|(pk, pt, _)| pk == k && pt == st.t1).unwrap_or(false) {
+                    continue;
+                }
+                if sign(g1[k]) == -s0 {
+                    let phi = |tt: f64| s0 as f64 * g_at(tt, &st.dense(tt))[k] + SWITCH_TOL;
+                    let phi0 = s0 as f64 * g_at(st.t0, &st.y0)[k] + SWITCH_TOL;
+                    if !(phi0 > 0.0) {
+                        continue; // already past the kink at the step's start
+                    }
+                    let phi1 = s0 as f64 * g1[k] + SWITCH_TOL;
+                    let hi = locate(phi, st.t0, st.t1, phi0, phi1);
+                    if first.map(|(_, ft, _)| hi < ft).unwrap_or(true) {
+                        first = Some((k, hi, s0));
+                    }
+                }
+            }
+            if let Some((k, te, s0)) = first {
+                if te < st.t1 && te > st.t0 {
+                    self.pending = Some((k, te, s0));
+                    return Control::StopAt(te);
+                }
+            }
+            // accepted: update the signs that are defined at the step's end
+            for k in 0..NSWITCH {
+                let s1 = sign(g1[k]);
+                if s1 != 0 {
+                    self.signs[k] = s1;
+                }
+            }
+            if let Some((k, te, s0)) = self.pending {
+                if te == st.t1 {
+                    self.signs[k] = -s0; // on the kink: from here on, the new side
+                    self.landed = Some(k);
+                }
+            }
+        }
+        // outputs in (t0, t1]
+        let n_out = self.t_out.len();
+        while self.next_out < n_out && self.t_out[self.next_out] <= st.t1 {
+            let yo = st.dense(self.t_out[self.next_out]);
+            self.sol.activation[self.next_out] = yo[0];
+            self.sol.fiber_length[self.next_out] = if self.width > 0.0 { yo[1].max(self.width) } else { yo[1] };
+            self.next_out += 1;
+        }
+        Control::Continue
+    }
 }
 
 fn finish_stats(sol: &mut Solution, solver: &Dopri5<2>) {
