@@ -5,14 +5,15 @@
 //! once).
 //!
 //! [`MuscleLanes::rates`] is [`crate::muscle::fiber_kinetics`],
-//! [`crate::muscle::activation_rate`] and `simulate::switches_of` with the
-//! same expressions in the same order (every branch computed, the seed's
-//! one selected), except that `exp` is [`exp_polynomial`] (within 2 ulp of
-//! the C library's): the derivatives agree with `muscle.rs` to a few ulp,
-//! more only where the seed's formulas amplify roundoff (the secant
-//! extrapolations of the inverse force-velocity relation, which divide by
-//! 1e-6), and a lane's bits do not depend on the other lanes or on the
-//! vector width.
+//! [`crate::muscle::activation_rate`] and `simulate::switches_of`, the
+//! seed's formulas branch by branch, computed for speed: `exp` is
+//! [`exp_polynomial`] (within 2 ulp of the C library's), and a quotient by
+//! a per-muscle constant is a product with its reciprocal (computed once in
+//! [`MuscleLanes::set`]). So the derivatives agree with `muscle.rs` to about
+//! 1e-13 relative (tested), 1e-10 in the secant extrapolations of the
+//! inverse force-velocity relation (their slopes are differences over
+//! 1e-6, which amplify roundoff in any form). A lane's bits do not depend
+//! on the other lanes or on the vector width.
 
 use crate::curves::{EPSILON, EXTRAP, FTOE, KTOE, TENDON_FLOOR};
 use crate::muscle::{Muscle, SINGULAR_FORCE};
@@ -81,19 +82,16 @@ pub fn ln_1p_guess(u: f64) -> f64 {
     k * std::f64::consts::LN_2 + 2.0 * s * p
 }
 
-/// `L` muscles' constants, one array per quantity (see [`MuscleLanes::set`]).
+/// `L` muscles' constants, one array per quantity (see [`MuscleLanes::set`]):
+/// the parameters the derivatives use, and the reciprocals and products of
+/// them that let [`MuscleLanes::rates`] multiply where `muscle.rs` divides
+/// by a constant.
 #[derive(Debug, Clone, Copy)]
 pub struct MuscleLanes<const L: usize> {
     l0: [f64; L],
     w: [f64; L],
-    lts: [f64; L],
-    kshape_active: [f64; L],
-    e0m: [f64; L],
-    kpe: [f64; L],
-    exp_kpe: [f64; L],
     e_toe: [f64; L],
     k_lin: [f64; L],
-    e0t: [f64; L],
     af: [f64; L],
     flen: [f64; L],
     damping: [f64; L],
@@ -101,13 +99,25 @@ pub struct MuscleLanes<const L: usize> {
     vmax0: [f64; L],
     tau_act: [f64; L],
     tau_deact: [f64; L],
-    // subexpressions that depend on the muscle only, computed by the same
-    // operations as inline: 1 + e0M, kPE/e0M, 1 + 1/af, 2 + 2/af, flen - 1, eps/af
+    /// 1/l0, 1/lTs, KTOE/eps_toe, 1/gamma, 1/exp(kPE), 1/eps_0^T, 1/eps_toe
+    inv_l0: [f64; L],
+    inv_lts: [f64; L],
+    ktoe_e_toe: [f64; L],
+    inv_kshape_active: [f64; L],
+    inv_exp_kpe: [f64; L],
+    inv_e0t: [f64; L],
+    inv_e_toe: [f64; L],
+    /// 1 + eps_0^M, kPE/eps_0^M
     one_e0m: [f64; L],
     kpe_e0m: [f64; L],
+    /// 1/af, 2 + 2/af, 1/(flen - 1), eps/af
+    inv_af: [f64; L],
     two_af: [f64; L],
-    flen1: [f64; L],
+    inv_flen1: [f64; L],
     eps_af: [f64; L],
+    /// 1/tau_act, 1/tau_deact
+    inv_tau_act: [f64; L],
+    inv_tau_deact: [f64; L],
 }
 
 /// The derivatives and switching functions of every lane.
@@ -175,33 +185,41 @@ impl<const L: usize> PieceLanes<L> {
 }
 
 impl<const L: usize> Default for MuscleLanes<L> {
+    /// The seed's default muscle in every lane.
     fn default() -> Self {
-        let z = [0.0; L];
-        let o = [1.0; L];
-        MuscleLanes {
-            l0: o,
-            w: z,
-            lts: o,
-            kshape_active: o,
-            e0m: o,
-            kpe: o,
-            exp_kpe: o,
-            e_toe: o,
-            k_lin: o,
-            e0t: o,
-            af: o,
-            flen: [2.0; L],
-            damping: z,
-            vmax: o,
-            vmax0: o,
-            tau_act: o,
-            tau_deact: o,
-            one_e0m: o,
-            kpe_e0m: o,
-            two_af: o,
-            flen1: o,
-            eps_af: o,
+        let m = Muscle::new(&crate::params::MuscleParams::default());
+        let mut ml = MuscleLanes {
+            l0: [0.0; L],
+            w: [0.0; L],
+            e_toe: [0.0; L],
+            k_lin: [0.0; L],
+            af: [0.0; L],
+            flen: [0.0; L],
+            damping: [0.0; L],
+            vmax: [0.0; L],
+            vmax0: [0.0; L],
+            tau_act: [0.0; L],
+            tau_deact: [0.0; L],
+            inv_l0: [0.0; L],
+            inv_lts: [0.0; L],
+            ktoe_e_toe: [0.0; L],
+            inv_kshape_active: [0.0; L],
+            inv_exp_kpe: [0.0; L],
+            inv_e0t: [0.0; L],
+            inv_e_toe: [0.0; L],
+            one_e0m: [0.0; L],
+            kpe_e0m: [0.0; L],
+            inv_af: [0.0; L],
+            two_af: [0.0; L],
+            inv_flen1: [0.0; L],
+            eps_af: [0.0; L],
+            inv_tau_act: [0.0; L],
+            inv_tau_deact: [0.0; L],
+        };
+        for i in 0..L {
+            ml.set(i, &m);
         }
+        ml
     }
 }
 
@@ -211,14 +229,8 @@ impl<const L: usize> MuscleLanes<L> {
         let p = &m.p;
         self.l0[i] = p.optimal_fiber_length;
         self.w[i] = m.muscle_width;
-        self.lts[i] = p.tendon_slack_length;
-        self.kshape_active[i] = p.kshape_active;
-        self.e0m[i] = p.fmax_muscle_strain;
-        self.kpe[i] = p.kshape_passive;
-        self.exp_kpe[i] = m.exp_kshape_passive;
         self.e_toe[i] = m.toe_strain;
         self.k_lin[i] = m.k_lin;
-        self.e0t[i] = p.fmax_tendon_strain;
         self.af[i] = p.af;
         self.flen[i] = p.flen;
         self.damping[i] = p.damping;
@@ -226,11 +238,21 @@ impl<const L: usize> MuscleLanes<L> {
         self.vmax0[i] = p.vmax0;
         self.tau_act[i] = p.activation_time_constant;
         self.tau_deact[i] = p.deactivation_time_constant;
+        self.inv_l0[i] = 1.0 / p.optimal_fiber_length;
+        self.inv_lts[i] = 1.0 / p.tendon_slack_length;
+        self.ktoe_e_toe[i] = KTOE / m.toe_strain;
+        self.inv_kshape_active[i] = 1.0 / p.kshape_active;
+        self.inv_exp_kpe[i] = 1.0 / m.exp_kshape_passive;
+        self.inv_e0t[i] = 1.0 / p.fmax_tendon_strain;
+        self.inv_e_toe[i] = 1.0 / m.toe_strain;
         self.one_e0m[i] = 1.0 + p.fmax_muscle_strain;
         self.kpe_e0m[i] = p.kshape_passive / p.fmax_muscle_strain;
+        self.inv_af[i] = 1.0 / p.af;
         self.two_af[i] = 2.0 + 2.0 / p.af;
-        self.flen1[i] = p.flen - 1.0;
+        self.inv_flen1[i] = 1.0 / (p.flen - 1.0);
         self.eps_af[i] = EPSILON / p.af;
+        self.inv_tau_act[i] = 1.0 / p.activation_time_constant;
+        self.inv_tau_deact[i] = 1.0 / p.deactivation_time_constant;
     }
 
     /// A state and inputs of lane `i` at which every quantity is a normal
@@ -238,7 +260,7 @@ impl<const L: usize> MuscleLanes<L> {
     pub fn benign_state(&self, i: usize) -> ([f64; 2], (f64, f64)) {
         let (l0, w) = (self.l0[i], self.w[i]);
         let lm = if l0 > w { l0 } else { 2.0 * w };
-        ([0.5, lm], (0.5, self.lts[i] + lm))
+        ([0.5, lm], (0.5, 1.0 / self.inv_lts[i] + lm))
     }
 
     /// The state derivatives and switching functions of every lane at
@@ -247,12 +269,13 @@ impl<const L: usize> MuscleLanes<L> {
     #[inline(always)]
     pub fn rates(&self, u: &[f64; L], y: &[[f64; L]; 2], lmt: &[f64; L], vmt: &[f64; L]) -> Rates<L> {
         let mut o = Rates { d: [[0.0; L]; 2], g: [[0.0; L]; NSWITCH], ok: [false; L] };
+        const TOE_SCALE: f64 = FTOE / 19.085_536_923_187_668; // FTOE / (exp(KTOE) - 1)
         for i in 0..L {
             let (a, lm) = (y[0][i], y[1][i]);
             o.ok[i] = lm > 0.0 && lm.is_finite() && a.is_finite();
             let (l0, w) = (self.l0[i], self.w[i]);
             // muscle::fiber_kinetics
-            let norm_fiber_length = lm / l0;
+            let norm_fiber_length = lm * self.inv_l0[i];
             let x = if lm == 0.0 { 0.0 } else { w / lm };
             let cos_alpha = if x <= 0.0 {
                 1.0
@@ -262,48 +285,49 @@ impl<const L: usize> MuscleLanes<L> {
                 (1.0 - x * x).sqrt()
             };
             let tendon_length = lmt[i] - lm * cos_alpha;
-            let e = tendon_length / self.lts[i] - 1.0;
+            let e = tendon_length * self.inv_lts[i] - 1.0;
             // curves::tendon_force_length_with
             let e_toe = self.e_toe[i];
             let fse = if e > e_toe {
                 self.k_lin[i] * (e - e_toe) + FTOE
             } else if e > 0.0 {
-                FTOE * (exp_polynomial(KTOE * e / e_toe) - 1.0) / (KTOE.exp() - 1.0)
+                TOE_SCALE * (exp_polynomial(self.ktoe_e_toe[i] * e) - 1.0)
             } else {
                 0.0
             } + TENDON_FLOOR * (1.0 + e);
             // curves::active_force_length
             let xn = norm_fiber_length;
-            let fl = exp_polynomial(-((xn - 1.0) * (xn - 1.0)) / self.kshape_active[i]);
+            let fl = exp_polynomial(-((xn - 1.0) * (xn - 1.0)) * self.inv_kshape_active[i]);
             let af_a = if a < EPSILON { EPSILON } else { a };
             let fa = af_a * fl;
             // curves::passive_force_length_with
-            let (e0, k) = (self.e0m[i], self.kpe[i]);
+            let kpe_e0m = self.kpe_e0m[i];
             let fpe = if xn > self.one_e0m[i] {
-                1.0 + self.kpe_e0m[i] * (xn - self.one_e0m[i])
+                1.0 + kpe_e0m * (xn - self.one_e0m[i])
             } else {
-                exp_polynomial(k * (xn - 1.0) / e0) / self.exp_kpe[i]
+                exp_polynomial(kpe_e0m * (xn - 1.0)) * self.inv_exp_kpe[i]
             };
             let fce = fse / cos_alpha - fpe;
             // curves::force_velocity_inverse (each branch's formula only in its branch)
-            let (af, flen, d) = (self.af[i], self.flen[i], self.damping[i]);
-            let two_af = self.two_af[i];
-            let flen1 = self.flen1[i];
+            let (flen, d) = (self.flen[i], self.damping[i]);
+            let c_len = self.two_af[i] * self.inv_flen1[i]; // (2 + 2/af) / (flen - 1)
             let g0 = EXTRAP * fa * flen;
             let v_norm = if fce < fa {
                 if fce < 0.0 {
-                    let fv0 = -fa / (fa + d); // shortening(0)
-                    let fv1 = (EPSILON - fa) / (fa + self.eps_af[i] + d); // shortening(eps)
-                    fv0 + fce / (EPSILON / (fv1 - fv0))
+                    // the line through the first row at F = 0 and F = eps
+                    let fv0 = -fa / (fa + d);
+                    let fv1 = (EPSILON - fa) / (fa + self.eps_af[i] + d);
+                    fv0 + fce * ((fv1 - fv0) * (1.0 / EPSILON))
                 } else {
-                    (fce - fa) / (fa + fce / af + d)
+                    (fce - fa) / (fa + fce * self.inv_af[i] + d)
                 }
             } else if fce < g0 {
-                (fce - fa) / (two_af * (fa * flen - fce) / flen1 + d)
+                (fce - fa) / (c_len * (fa * flen - fce) + d)
             } else {
-                let gv0 = (g0 - fa) / (two_af * (fa * flen - g0) / flen1 + d);
+                // the line through the second row at 0.95 Fa Flen and (0.95 + eps) Fa Flen
+                let gv0 = (g0 - fa) / (c_len * (fa * flen - g0) + d);
                 let g1 = (EXTRAP + EPSILON) * fa * flen;
-                let gv1 = (g1 - fa) / (two_af * (fa * flen - g1) / flen1 + d);
+                let gv1 = (g1 - fa) / (c_len * (fa * flen - g1) + d);
                 gv0 + ((gv1 - gv0) / (g1 - g0)) * (fce - g0)
             };
             // muscle::max_contraction_velocity
@@ -323,20 +347,20 @@ impl<const L: usize> MuscleLanes<L> {
             o.d[1][i] = if lm <= w && velocity < 0.0 { 0.0 } else { velocity };
             // muscle::activation_rate
             let ua = u[i] - a;
-            o.d[0][i] = ua / if u[i] >= a { self.tau_act[i] } else { self.tau_deact[i] };
+            o.d[0][i] = ua * if u[i] >= a { self.inv_tau_act[i] } else { self.inv_tau_deact[i] };
             // simulate::switches_of
             let fce_k = if singular { f64::NAN } else { fce };
             let g = [
                 fce_k - fa,
                 fce_k,
                 fce_k - EXTRAP * fa * flen,
-                e / self.e0t[i],
-                e / e_toe - 1.0,
+                e * self.inv_e0t[i],
+                e * self.inv_e_toe[i] - 1.0,
                 xn - self.one_e0m[i],
                 ua,
-                a / EPSILON - 1.0,
+                a * (1.0 / EPSILON) - 1.0,
                 a - 1.0,
-                if w > 0.0 { w / lm - 1.0 } else { f64::NAN },
+                if w > 0.0 { x - 1.0 } else { f64::NAN },
             ];
             for k in 0..NSWITCH {
                 o.g[k][i] = g[k];

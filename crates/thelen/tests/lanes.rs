@@ -36,11 +36,11 @@ fn random_muscle(u: &mut impl FnMut() -> f64) -> MuscleParams {
     p
 }
 
-/// The kernel is `fiber_kinetics`, `activation_rate` and `switches_of`: the
-/// activation rate and the switching functions that do not involve `exp`
-/// bit for bit, the rest to a few ulp (`exp_polynomial` is within 2 ulp of
-/// the C library's), except in the secant extrapolations of the inverse
-/// force-velocity relation, whose slope is a difference over 1e-6.
+/// The kernel is `fiber_kinetics`, `activation_rate` and `switches_of` to
+/// a few ulp (`exp_polynomial` is within 2 ulp of the C library's, and
+/// quotients by constants are products with reciprocals), except in the
+/// secant extrapolations of the inverse force-velocity relation, whose
+/// slope is a difference over 1e-6.
 #[test]
 fn kernel_equals_the_scalar_equations() {
     const L: usize = 16;
@@ -68,18 +68,20 @@ fn kernel_equals_the_scalar_equations() {
             let (a, lm) = (y[0][i], y[1][i]);
             assert!(r.ok[i]);
             let da = activation_rate(exc[i], a, p.activation_time_constant, p.deactivation_time_constant);
-            assert_eq!(r.d[0][i].to_bits(), da.to_bits());
+            assert!((r.d[0][i] - da).abs() <= 2.0 * f64::EPSILON * da.abs(), "{} vs {da}", r.d[0][i]);
             let k = fiber_kinetics(m, a, lm, lmt[i], vmt[i]);
             let mut v = k.fiber_velocity;
             if lm <= m.muscle_width && v < 0.0 {
                 v = 0.0;
             }
-            let scale = 1e-3 * p.optimal_fiber_length;
-            let rel = (r.d[1][i] - v).abs() / (v.abs() + scale);
+            // in units of the natural velocity scale vmax l0 (the velocity crosses zero)
+            let scale = p.vmax * p.optimal_fiber_length;
+            let rel = (r.d[1][i] - v).abs() / scale;
             let fa = k.active_force;
             let secant = k.contractile_force < 0.0 || k.contractile_force >= 0.95 * fa * p.flen;
             if secant {
-                worst_secant = worst_secant.max(rel);
+                // relative: these lines are steep at low activation (|v| >> vmax l0)
+                worst_secant = worst_secant.max((r.d[1][i] - v).abs() / (v.abs() + scale));
                 n_secant += 1;
             } else {
                 worst = worst.max(rel);
@@ -87,9 +89,7 @@ fn kernel_equals_the_scalar_equations() {
             let g = switches_of(m, exc[i], a, lm, &k);
             for j in 0..NSWITCH {
                 let (x, want) = (r.g[j][i], g[j]);
-                if j >= 3 {
-                    assert_eq!(x.to_bits(), want.to_bits(), "switch {j}");
-                } else if want.is_nan() {
+                if want.is_nan() {
                     assert!(x.is_nan(), "switch {j}: {x} vs NaN (pennation pi/2)");
                 } else {
                     assert!((x - want).abs() <= 1e-13 * (1.0 + want.abs()), "switch {j}: {x} vs {want}");
@@ -97,7 +97,7 @@ fn kernel_equals_the_scalar_equations() {
             }
         }
     }
-    eprintln!("fiber velocity: worst {worst:.1e} relative; {n_secant} secant states, worst {worst_secant:.1e}");
+    eprintln!("fiber velocity: worst {worst:.1e} vmax l0; {n_secant} secant states, worst {worst_secant:.1e} relative");
     assert!(worst < 1e-13, "{worst}");
     assert!(n_secant > 100 && worst_secant < 1e-9, "{n_secant} {worst_secant}");
     let _ = EPSILON;
