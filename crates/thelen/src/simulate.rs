@@ -187,7 +187,7 @@ pub fn simulate(p: &MuscleParams, inputs: &Inputs, t_out: &[f64], initial: [f64;
 pub type Job<'a> = (Muscle, Inputs<'a>, [f64; 2], Options);
 
 /// The number of muscles [`simulate_many`] integrates side by side.
-pub const LANES: usize = 16;
+pub const LANES: usize = 8;
 
 /// Integrate every job over `t_out`, handing each muscle's solution to
 /// `emit` (job index, solution) as it finishes.
@@ -365,6 +365,8 @@ struct Run<'a> {
     ku: usize,
     kl: usize,
     signs: [i8; NSWITCH],
+    /// A knot segment has begun: its signs are still to be taken at its start.
+    signs_stale: bool,
     /// The integrator's current segment (from `t` to `tb` or an event) and the attempt in flight.
     seg: Option<Segment<2>>,
     attempt: Option<Attempt>,
@@ -430,6 +432,7 @@ impl<'a> Run<'a> {
             ku: 0,
             kl: 0,
             signs: [0; NSWITCH],
+            signs_stale: false,
             seg: None,
             attempt: None,
             pending: None,
@@ -480,17 +483,32 @@ impl<'a> Run<'a> {
                     self.u1.set(0, &self.exc, self.ku);
                     self.l1.set(0, &self.mtu, self.kl);
                     self.pieces_changed = true;
-                    let (_, g0) = self.rates1(self.t, &self.y);
-                    for k in 0..NSWITCH {
-                        self.signs[k] = sign(g0[k]);
-                    }
+                    self.signs_stale = true;
                     self.in_knot_segment = true;
+                }
+                // f(t, y) for the integrator, and the signs at a knot segment's start: one evaluation
+                let (f_start, g_start) = self.rates1(self.t, &self.y);
+                if self.signs_stale {
+                    for k in 0..NSWITCH {
+                        self.signs[k] = sign(g_start[k]);
+                    }
+                    self.signs_stale = false;
                 }
                 self.pending = None;
                 self.landed = None;
                 let (t, y, tb, h_next) = (self.t, self.y, self.tb, self.h_next);
                 let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
-                let begun = solver.begin_segment(&mut |s: f64, y: &[f64; 2]| self.rates1(s, y).0, t, y, tb, h_next);
+                let mut f_start = Some(f_start);
+                let begun = solver.begin_segment(
+                    &mut |s: f64, yy: &[f64; 2]| match f_start.take() {
+                        Some(f) if s == t && *yy == y => f,
+                        _ => self.rates1(s, yy).0,
+                    },
+                    t,
+                    y,
+                    tb,
+                    h_next,
+                );
                 self.solver = solver;
                 match begun {
                     Ok(Begin::Segment(seg)) => self.seg = Some(seg),
