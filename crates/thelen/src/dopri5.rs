@@ -629,8 +629,11 @@ impl<const N: usize> Dopri5<N> {
         };
         loop {
             let at = self.propose(&mut seg)?;
-            let st = self.step(&mut f, at.t0, &seg.y, &seg.f0, at.t1);
-            if let Some(end) = self.conclude(&mut seg, &at, st, &mut on_step)? {
+            let end = match self.step(&mut f, at.t0, &seg.y, &seg.f0, at.t1) {
+                Ok(st) => self.conclude(&mut seg, &at, Ok(&st), &mut on_step)?,
+                Err(e) => self.conclude(&mut seg, &at, Err(e), &mut on_step)?,
+            };
+            if let Some(end) = end {
                 return Ok(end);
             }
         }
@@ -715,7 +718,7 @@ impl<const N: usize> Dopri5<N> {
         &mut self,
         seg: &mut Segment<N>,
         at: &Attempt,
-        st: Result<Step<N>, Dopri5Error<Er>>,
+        st: Result<&Step<N>, Dopri5Error<Er>>,
         on_step: &mut CB,
     ) -> Result<Option<SegmentEnd<N>>, Dopri5Error<Er>>
     where
@@ -755,7 +758,7 @@ impl<const N: usize> Dopri5<N> {
             }
             h_new = h_new.min(self.h_max);
 
-            let ctl = on_step(&st);
+            let ctl = on_step(st);
             let mut end_here = last;
             let t_stop = match ctl {
                 Control::Continue => None,
@@ -858,11 +861,11 @@ pub trait LaneRhs<const N: usize, const L: usize> {
 
 /// [`Dopri5::step`] for `L` independent problems at once, the stages of
 /// each computed with the same operations in the same order (so each gets
-/// the same bits as from `step`). Lane `i` of `f`'s output is used only
-/// while `live[i]`. A lane whose state leaves the domain of `f`, or whose
-/// derivative is not finite, ends with that error at the stage, as `step`
-/// would. `n_fev[i]` counts lane `i`'s evaluations.
-#[allow(clippy::type_complexity)]
+/// the same bits as from `step`), written into `steps[i]` for every `live`
+/// lane. A lane whose state leaves the domain of `f`, or whose derivative
+/// is not finite, gets that error instead (at the stage where `step` would
+/// report it; `steps[i]` is then left as it was). `n_fev[i]` counts lane
+/// `i`'s evaluations.
 #[inline(always)]
 pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
     f: &mut F,
@@ -872,7 +875,8 @@ pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
     f0: &[[f64; N]; L],
     t1: &[f64; L],
     n_fev: &mut [u64; L],
-) -> [Option<Result<Step<N>, Dopri5Error<F::Error>>>; L] {
+    steps: &mut [Step<N>; L],
+) -> [Option<Dopri5Error<F::Error>>; L] {
     // k[stage][component][lane]: the lane index innermost, so that it vectorizes
     let mut k = [[[0.0; L]; N]; 7];
     let mut h = [0.0; L];
@@ -920,13 +924,8 @@ pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
             }
         }
     }
-    let mut out: [Option<Result<Step<N>, Dopri5Error<F::Error>>>; L] = std::array::from_fn(|_| None);
     for i in 0..L {
-        if !live[i] {
-            continue;
-        }
-        if let Some(e) = failed[i].take() {
-            out[i] = Some(Err(e));
+        if !live[i] || failed[i].is_some() {
             continue;
         }
         // Stage 7 was evaluated at Y_7 = y0 + h Σ a_7j k_j = y1 (FSAL): yi of the last stage.
@@ -941,7 +940,7 @@ pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
             err[n] = h[i] * acc;
         }
         let y1 = std::array::from_fn(|n| yi[n][i]);
-        out[i] = Some(Ok(Step { t0: t0[i], t1: t1[i], h: h[i], y0: y0[i], y1, k: kl, err }));
+        steps[i] = Step { t0: t0[i], t1: t1[i], h: h[i], y0: y0[i], y1, k: kl, err };
     }
-    out
+    failed
 }

@@ -237,6 +237,7 @@ fn simulate_lanes<const L: usize, F: FnMut(usize, Solution)>(jobs: &[Job], t_out
     let mut ml = MuscleLanes::<L>::default();
     let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
     let mut next_job = 0usize;
+    let mut steps = [Step { t0: 0.0, t1: 0.0, h: 0.0, y0: [0.0; 2], y1: [0.0; 2], k: [[0.0; 2]; 7], err: [0.0; 2] }; L];
     loop {
         // every lane to its next step attempt; ended muscles make room for new ones
         let mut any = false;
@@ -291,13 +292,13 @@ fn simulate_lanes<const L: usize, F: FnMut(usize, Solution)>(jobs: &[Job], t_out
         }
         let mut n_fev = [0u64; L];
         let mut rhs = StageRhs { ml: &ml, ul: &ul, ll: &ll, g: [[0.0; L]; NSWITCH] };
-        let steps = step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev);
+        let failed = step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut steps);
         let g1 = rhs.g;
-        for (i, st) in steps.into_iter().enumerate() {
-            if let (Some(r), Some(st)) = (runs[i].as_mut(), st) {
+        for (i, e) in failed.into_iter().enumerate() {
+            if let Some(r) = runs[i].as_mut() {
                 r.solver.stats.n_fev += n_fev[i];
                 let g: [f64; NSWITCH] = std::array::from_fn(|k| g1[k][i]);
-                r.take(st, &g);
+                r.take(e.map_or(Ok(&steps[i]), Err), &g);
             }
         }
     }
@@ -555,7 +556,7 @@ impl<'a> Run<'a> {
 
     /// Takes the stages of the attempt in flight; `g1` are the switching
     /// functions at its end (the last stage, FSAL).
-    fn take(&mut self, st: Result<Step<2>, Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
+    fn take(&mut self, st: Result<&Step<2>, Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
         let at = self.attempt.take().unwrap();
         let mut seg = self.seg.take().unwrap();
         let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));

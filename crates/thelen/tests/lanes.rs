@@ -130,17 +130,20 @@ fn step_lanes_equals_step_bit_for_bit() {
         let f0: [[f64; 2]; L] = std::array::from_fn(|i| [y0[i][1], -w[i] * w[i] * y0[i][0]]);
         let live = [true, true, false, true, true];
         let mut n_fev = [0; L];
-        let got = step_lanes::<2, L, _>(&mut Osc(w), &live, &t0, &y0, &f0, &t1, &mut n_fev);
+        let blank = thelen::dopri5::Step { t0: 0.0, t1: 0.0, h: 0.0, y0: [0.0; 2], y1: [0.0; 2], k: [[0.0; 2]; 7], err: [0.0; 2] };
+        let mut got = [blank; L];
+        let failed = step_lanes::<2, L, _>(&mut Osc(w), &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut got);
         for i in 0..L {
+            assert!(failed[i].is_none());
             if !live[i] {
-                assert!(got[i].is_none() && n_fev[i] == 0);
+                assert!(got[i] == blank && n_fev[i] == 0);
                 continue;
             }
             let mut solver = Dopri5::<2>::new(1e-6, 1e-6);
             let wi = w[i];
             let mut f = |_t: f64, y: &[f64; 2]| -> Result<[f64; 2], ()> { Ok([y[1], -wi * wi * y[0]]) };
             let want = solver.step(&mut f, t0[i], &y0[i], &f0[i], t1[i]).unwrap();
-            assert_eq!(got[i].clone().unwrap().unwrap(), want);
+            assert_eq!(got[i], want);
             assert_eq!(n_fev[i], 6);
         }
     }
