@@ -41,7 +41,7 @@ Part 1 -- one muscle (gait2392 soleus) for 1 s, at matched accuracy.
     1e-8, 1e-10; once with the 1,001 output times (errors, steps) and once
     with only t = 1 s requested (time of the integration alone, no
     per-output stops or records); the faster of the two is its time.
-    thelen: ``thelen.simulate`` at rtol 1e-4 .. 1e-10, events on (default)
+    thelen: ``thelen.simulate`` at rtol 1e-4 .. 1e-10 (and 5e-8, 2e-8), events on (default)
     and off, always with the 1,001 output times; time of the whole Python
     call. Optionally (``--thelen4x``) OpenSim's 4.x ``Thelen2003Muscle`` at
     1e-8 (a different model: time and steps only).
@@ -282,9 +282,9 @@ def part1(args, summary):
 
     rows = []  # (who, setting, time, steps, rejected, fev, events, segments, err_l, err_f)
     # thelen
+    # decades, and (events on) steps between 1e-7 and 1e-8, where OpenSim(1e-8)'s error falls, to match it closely
     for ev in (True, False):
-        for k in range(4, 11):
-            rt = 10.0 ** -k
+        for rt in ([1e-4, 1e-5, 1e-6, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9, 1e-10] if ev else [10.0 ** -k for k in range(4, 11)]):
 
             def run(rt=rt, ev=ev):
                 return thelen.simulate(p, t_out, exc, mtu, a0, lm0, rtol=rt, events=ev)
@@ -292,7 +292,7 @@ def part1(args, summary):
             tm, r = best_of(run, args.repeat)
             el, ef = errors(p, ref, r.fiber_length, r.tendon_force)
             st = {k2: int(v) for k2, v in r.stats.items()}
-            rows.append(("thelen", f"rtol 1e-{k}, events {'on' if ev else 'off'}", tm, st["n_accepted"], st["n_rejected"],
+            rows.append(("thelen", f"rtol {rt:g}, events {'on' if ev else 'off'}", tm, st["n_accepted"], st["n_rejected"],
                          st["n_fev"], st["n_events"], st["n_segments"], el, ef))
     # OpenSim
     osim_rows = {}
@@ -525,7 +525,7 @@ def main() -> None:
     ap.add_argument("--n-batch", type=int, default=1000)
     ap.add_argument("--n-batch-osim", type=int, default=12)
     ap.add_argument("--osim-batch-repeat", type=int, default=2)
-    ap.add_argument("--batch-rtols", default="1e-6,1e-7,1e-8")
+    ap.add_argument("--batch-rtols", default="1e-6,1e-7,5e-8,2e-8,1e-8")
     ap.add_argument("--thelen4x", action="store_true", help="also time OpenSim's 4.x Thelen2003Muscle in (1)")
     ap.add_argument("--seed", type=int, default=2392)
     args = ap.parse_args()

@@ -866,6 +866,7 @@ pub trait LaneRhs<const N: usize, const L: usize> {
 /// is not finite, gets that error instead (at the stage where `step` would
 /// report it; `steps[i]` is then left as it was). `n_fev[i]` counts lane
 /// `i`'s evaluations.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
     f: &mut F,

@@ -116,6 +116,7 @@
 //! Cost: about 4.5 residual evaluations per solve on gait-like states, ~70
 //! ns per solve in groups on one core of the development machine, ~270 ns
 //! alone (see `examples/equilibrium.rs`).
+#![allow(clippy::needless_range_loop)] // index loops over lanes: what the vectorizer sees
 
 use crate::curves::{
     active_force_length, passive_force_length_with, tendon_force_length, EPSILON, FTOE, KLIN_NUMERATOR, KTOE,

@@ -14,6 +14,7 @@
 //! inverse force-velocity relation (their slopes are differences over
 //! 1e-6, which amplify roundoff in any form). A lane's bits do not depend
 //! on the other lanes or on the vector width.
+#![allow(clippy::needless_range_loop, clippy::manual_clamp)] // index loops over lanes: what the vectorizer sees; NaN-propagating selects
 
 use crate::curves::{EPSILON, EXTRAP, FTOE, KTOE, TENDON_FLOOR};
 use crate::muscle::{Muscle, SINGULAR_FORCE};

@@ -33,6 +33,7 @@
 //!   follow the muscle-tendon speed; when that would shorten it further, its
 //!   velocity is set to zero: the fiber length never goes below the muscle
 //!   width. The event lM = w lands the state exactly on w.
+#![allow(clippy::needless_range_loop)] // index loops over lanes and switching functions
 
 use crate::curves::{EPSILON, EXTRAP};
 use crate::dopri5::{step_lanes, Attempt, LaneRhs, Begin, Control, Dopri5, Dopri5Error, Segment, SegmentEnd, Step};
