@@ -58,7 +58,7 @@ pub struct Options {
     pub atol: [f64; 2],
     /// Largest step, s (infinite by default).
     pub h_max: f64,
-    /// Most step attempts in the whole simulation.
+    /// Most step attempts (accepted and rejected) in the whole simulation.
     pub max_steps: u64,
     /// Locate the model's kinks as events (on by default).
     pub events: bool,
@@ -352,6 +352,8 @@ struct Run<'a> {
     mtu: Signal<'a>,
     t_out: &'a [f64],
     events: bool,
+    /// Most step attempts (accepted and rejected) of the whole simulation.
+    max_steps: u64,
     width: f64,
     /// Segment ends: every knot strictly inside (t_start, t_end), then t_end.
     knots: Vec<f64>,
@@ -421,6 +423,7 @@ impl<'a> Run<'a> {
             mtu: inputs.mtu_length,
             t_out,
             events: opts.events,
+            max_steps: opts.max_steps,
             width: m.muscle_width,
             knots,
             solver,
@@ -454,6 +457,11 @@ impl<'a> Run<'a> {
     }
 
     fn fail(&mut self, e: Dopri5Error<ThelenError>) {
+        // the integrator's budget is what was left of the simulation's
+        let e = match e {
+            Dopri5Error::TooManySteps { t, .. } => Dopri5Error::TooManySteps { t, max_steps: self.max_steps },
+            e => e,
+        };
         self.sol.status = Err(integration_error(e));
         self.finish();
     }
@@ -498,6 +506,13 @@ impl<'a> Run<'a> {
                 }
                 self.pending = None;
                 self.landed = None;
+                // `max_steps` counts the attempts of the whole simulation
+                let used = self.solver.stats.n_accepted + self.solver.stats.n_rejected;
+                if used >= self.max_steps {
+                    self.fail(Dopri5Error::TooManySteps { t: self.t, max_steps: self.max_steps });
+                    return false;
+                }
+                self.solver.max_steps = self.max_steps - used;
                 let (t, y, tb, h_next) = (self.t, self.y, self.tb, self.h_next);
                 let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
                 let mut f_start = Some(f_start);

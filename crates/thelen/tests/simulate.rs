@@ -100,3 +100,24 @@ fn run(jobs: &[Job], t_out: &[f64], threads: usize) -> Vec<Vec<f64>> {
     }
     bufs
 }
+
+/// `max_steps` bounds the step attempts of the whole simulation, not of each
+/// knot segment: 100 excitation steps need more than 50 attempts in all.
+#[test]
+fn max_steps_counts_the_whole_simulation() {
+    let times: Vec<f64> = (0..=100).map(|i| 0.01 * i as f64).collect();
+    let coef: Vec<[f64; 4]> = (0..100).map(|i| [if i % 2 == 0 { 0.9 } else { 0.1 }, 0.0, 0.0, 0.0]).collect();
+    let exc = steps(&times, &coef, 0.1);
+    let c = [[0.30, 0.0, 0.0, 0.0]];
+    let mtu = Signal::constant(&c);
+    let t_out = [0.0, 1.0];
+    let inputs = Inputs { excitation: exc, mtu_length: mtu };
+    let ok = simulate(&soleus(), &inputs, &t_out, [0.1, 0.05], &Options::default());
+    assert!(ok.status.is_ok());
+    let attempts = ok.stats.n_accepted + ok.stats.n_rejected;
+    assert!(attempts > 200 && ok.stats.n_segments == 100, "{:?}", ok.stats);
+    let capped = simulate(&soleus(), &inputs, &t_out, [0.1, 0.05], &Options { max_steps: 50, ..Default::default() });
+    let msg = format!("{}", capped.status.unwrap_err());
+    assert!(msg.contains("more than 50 steps"), "{msg}");
+    assert!(capped.stats.n_accepted + capped.stats.n_rejected <= 50, "{:?}", capped.stats);
+}
