@@ -293,17 +293,38 @@ pub fn solve(m: &Muscle, activation: f64, mtu_length: f64) -> Result<Equilibrium
 /// certified Newton iterations of the problems are interleaved, so that the
 /// processor overlaps their evaluations.
 pub fn solve_group(m: &[Muscle], activation: &[f64], mtu_length: &[f64], out: &mut [Result<Equilibrium, ThelenError>]) {
+    solve_group_on(crate::lanes::Vectors::Best, m, activation, mtu_length, out)
+}
+
+/// [`solve_group`] with the lanes compiled for `v` (a test hook: every
+/// choice gives the same bits).
+pub fn solve_group_on(
+    v: crate::lanes::Vectors,
+    m: &[Muscle],
+    activation: &[f64],
+    mtu_length: &[f64],
+    out: &mut [Result<Equilibrium, ThelenError>],
+) {
+    use crate::lanes::Vectors;
+    if v == Vectors::Single {
+        let k = out.len();
+        for i in 0..k {
+            let mi = if m.len() == 1 { &m[..1] } else { &m[i..i + 1] };
+            solve_group_lanes::<1>(mi, &activation[i..i + 1], &mtu_length[i..i + 1], &mut out[i..i + 1]);
+        }
+        return;
+    }
     if out.len() == 1 {
         // one problem: one lane (each lane's arithmetic is the same whatever the width)
         return solve_group_lanes::<1>(m, activation, mtu_length, out);
     }
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if v == Vectors::Best && std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the processor has AVX-512F (checked above).
             return unsafe { solve_group_avx512(m, activation, mtu_length, out) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if v != Vectors::Baseline && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked above).
             return unsafe { solve_group_avx2(m, activation, mtu_length, out) };
         }

@@ -19,6 +19,21 @@
 use crate::curves::{EPSILON, EXTRAP, FTOE, KTOE, TENDON_FLOOR};
 use crate::muscle::{Muscle, SINGULAR_FORCE};
 
+/// Which vector instructions `simulate::simulate_many_on` and
+/// `equilibrium::solve_group_on` compile their lanes for (a test hook: every
+/// choice gives the same bits).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Vectors {
+    /// The widest the processor has (AVX-512, AVX2, else the baseline).
+    Best,
+    /// AVX2 if the processor has it, else the baseline.
+    Avx2,
+    /// The target's baseline (SSE2 on x86-64); one lane when `Single`.
+    Baseline,
+    /// One muscle at a time (no lockstep).
+    Single,
+}
+
 /// The number of switching functions of a simulation (see `simulate`).
 pub const NSWITCH: usize = 10;
 

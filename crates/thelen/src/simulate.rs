@@ -37,6 +37,7 @@
 
 use crate::curves::{EPSILON, EXTRAP};
 use crate::dopri5::{step_lanes, Attempt, LaneRhs, Begin, Control, Dopri5, Dopri5Error, Segment, SegmentEnd, Step};
+pub use crate::lanes::Vectors;
 use crate::lanes::{MuscleLanes, PieceLanes};
 use crate::error::ThelenError;
 use crate::muscle::{self, Muscle};
@@ -201,16 +202,21 @@ pub const LANES: usize = 8;
 /// makes room for the next job. A lane's arithmetic does not depend on the
 /// other lanes: every muscle gets the same bits as alone ([`simulate`]).
 pub fn simulate_many<F: FnMut(usize, Solution)>(jobs: &[Job], t_out: &[f64], emit: F) {
-    if jobs.len() < 4 {
+    simulate_many_on(Vectors::Best, jobs, t_out, emit)
+}
+
+/// [`simulate_many`] with the lanes compiled for `v`.
+pub fn simulate_many_on<F: FnMut(usize, Solution)>(v: Vectors, jobs: &[Job], t_out: &[f64], emit: F) {
+    if jobs.len() < 4 || v == Vectors::Single {
         return simulate_lanes::<1, F>(jobs, t_out, emit);
     }
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
+        if v == Vectors::Best && std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the processor has AVX-512F (checked above).
             return unsafe { simulate_avx512(jobs, t_out, emit) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if v != Vectors::Baseline && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked above).
             return unsafe { simulate_avx2(jobs, t_out, emit) };
         }

@@ -10,7 +10,7 @@ use thelen::lanes::{MuscleLanes, NSWITCH};
 use thelen::muscle::{activation_rate, fiber_kinetics, Muscle};
 use thelen::params::MuscleParams;
 use thelen::signal::{Kind, Signal};
-use thelen::simulate::{simulate, simulate_many, switches_of, Inputs, Options, Solution};
+use thelen::simulate::{simulate, simulate_many, simulate_many_on, switches_of, Inputs, Options, Solution};
 
 fn rng(seed: u64) -> impl FnMut() -> f64 {
     let mut s = seed;
@@ -130,7 +130,15 @@ fn step_lanes_equals_step_bit_for_bit() {
         let f0: [[f64; 2]; L] = std::array::from_fn(|i| [y0[i][1], -w[i] * w[i] * y0[i][0]]);
         let live = [true, true, false, true, true];
         let mut n_fev = [0; L];
-        let blank = thelen::dopri5::Step { t0: 0.0, t1: 0.0, h: 0.0, y0: [0.0; 2], y1: [0.0; 2], k: [[0.0; 2]; 7], err: [0.0; 2] };
+        let blank = thelen::dopri5::Step {
+            t0: 0.0,
+            t1: 0.0,
+            h: 0.0,
+            y0: [0.0; 2],
+            y1: [0.0; 2],
+            k: [[0.0; 2]; 7],
+            err: [0.0; 2],
+        };
         let mut got = [blank; L];
         let failed = step_lanes::<2, L, _>(&mut Osc(w), &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut got);
         for i in 0..L {
@@ -207,4 +215,58 @@ fn lockstep_simulations_equal_single_ones() {
         failed += got.status.is_err() as u32;
     }
     assert!(failed >= 2, "{failed}");
+}
+
+/// The lanes compiled for AVX-512, AVX2 or the baseline, and one problem at
+/// a time, give the same bits (no fused multiply-add anywhere): simulations
+/// and equilibria.
+#[test]
+fn every_vector_width_gives_the_same_bits() {
+    use thelen::equilibrium::{solve_group_on, Equilibrium, LANES};
+    use thelen::lanes::Vectors;
+    let mut u = rng(23);
+    let n = 21;
+    let ps: Vec<MuscleParams> = (0..n).map(|_| random_muscle(&mut u)).collect();
+    let ut: Vec<f64> = (0..=10).map(|i| 0.03 * i as f64).collect();
+    let ucs: Vec<Vec<[f64; 4]>> =
+        (0..n).map(|_| (0..10).map(|_| [0.02 + 0.98 * u(), 0.0, 0.0, 0.0]).collect()).collect();
+    let lcs: Vec<[[f64; 4]; 1]> =
+        ps.iter().map(|p| [[p.tendon_slack_length + p.optimal_fiber_length, 0.0, 0.0, 0.0]]).collect();
+    let t_out: Vec<f64> = (0..=30).map(|i| 0.01 * i as f64).collect();
+    let jobs: Vec<_> = (0..n)
+        .map(|i| {
+            let inputs = Inputs {
+                excitation: Signal { kind: Kind::Steps, times: &ut, coef: &ucs[i], initial: ucs[i][0][0] },
+                mtu_length: Signal::constant(&lcs[i]),
+            };
+            (Muscle::new(&ps[i]), inputs, [ucs[i][0][0], ps[i].optimal_fiber_length], Options::default())
+        })
+        .collect();
+    let run = |v: Vectors| {
+        let mut out: Vec<Option<Solution>> = vec![None; n];
+        simulate_many_on(v, &jobs, &t_out, |i, s| out[i] = Some(s));
+        out.into_iter().map(Option::unwrap).collect::<Vec<_>>()
+    };
+    let best = run(Vectors::Best);
+    for v in [Vectors::Avx2, Vectors::Baseline, Vectors::Single] {
+        for (a, b) in best.iter().zip(run(v).iter()) {
+            same(a, b);
+        }
+    }
+    // equilibria: a group of LANES problems, a muscle each
+    let ms: Vec<Muscle> = ps.iter().take(LANES).map(Muscle::new).collect();
+    let a: Vec<f64> = (0..LANES).map(|_| u()).collect();
+    let l: Vec<f64> =
+        ms.iter().map(|m| m.p.tendon_slack_length * (1.0 + 0.03 * u()) + m.p.optimal_fiber_length).collect();
+    let solve = |v: Vectors| {
+        let mut out: Vec<Result<Equilibrium, thelen::ThelenError>> =
+            (0..LANES).map(|_| Ok(Equilibrium { fiber_length: f64::NAN, evaluations: 0 })).collect();
+        solve_group_on(v, &ms, &a, &l, &mut out);
+        out.into_iter().map(|r| r.map(|e| e.fiber_length.to_bits()).map_err(|e| e.to_string())).collect::<Vec<_>>()
+    };
+    let best = solve(Vectors::Best);
+    assert!(best.iter().all(|r| r.is_ok()));
+    for v in [Vectors::Avx2, Vectors::Baseline, Vectors::Single] {
+        assert_eq!(best, solve(v), "{v:?}");
+    }
 }
