@@ -910,17 +910,29 @@ pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
         }
         let ok = f.eval(&ts, &yi, &mut d);
         k[s] = d;
+        // the common case without branches: every live lane in the domain, finite
+        let mut bad = [false; L];
+        let mut any_bad = false;
         for i in 0..L {
-            if !alive[i] {
-                continue;
+            n_fev[i] += alive[i] as u64;
+            let mut finite = true;
+            for n in 0..N {
+                finite &= d[n][i].is_finite();
             }
-            n_fev[i] += 1;
-            if !ok[i] {
-                let y: [f64; N] = std::array::from_fn(|n| yi[n][i]);
-                failed[i] = Some(Dopri5Error::Domain { t: ts[i], error: f.domain_error(i, &y) });
-                alive[i] = false;
-            } else if !(0..N).all(|n| d[n][i].is_finite()) {
-                failed[i] = Some(Dopri5Error::NonFiniteDerivative { t: ts[i] });
+            bad[i] = alive[i] & !(ok[i] & finite);
+            any_bad |= bad[i];
+        }
+        if any_bad {
+            for i in 0..L {
+                if !bad[i] {
+                    continue;
+                }
+                if !ok[i] {
+                    let y: [f64; N] = std::array::from_fn(|n| yi[n][i]);
+                    failed[i] = Some(Dopri5Error::Domain { t: ts[i], error: f.domain_error(i, &y) });
+                } else {
+                    failed[i] = Some(Dopri5Error::NonFiniteDerivative { t: ts[i] });
+                }
                 alive[i] = false;
             }
         }
