@@ -300,10 +300,13 @@ pub fn simulate_many(
         let exc = &job.inputs.excitation;
         let mtu = &job.inputs.mtu_length;
         let m = muscle::Muscle::new(&job.params);
+        let (mut cu, mut cl) = (0usize, 0usize);
         for j in 0..nt {
             let t = t_out[j];
             let (a, lm) = (sol.activation[j], sol.fiber_length[j]);
-            let (u, lmt, vmt) = (exc.value(t), mtu.value(t), mtu.derivative(t));
+            // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
+            let (u, _) = exc.at_sorted(t, &mut cu);
+            let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
             write(0, j, a);
             write(1, j, lm);
             write(2, j, u);

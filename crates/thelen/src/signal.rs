@@ -98,4 +98,21 @@ impl<'a> Signal<'a> {
     pub fn derivative(&self, t: f64) -> f64 {
         self.derivative_in(self.piece_at(t), t)
     }
+
+    /// `(value(t), derivative(t))` for non-decreasing `t` across calls:
+    /// `cursor` (start it at 0) remembers how many knots lie before the last
+    /// `t`, so a sweep over sorted times finds each piece by walking forward
+    /// instead of searching; the same piece as `piece_at`, the same numbers.
+    #[inline]
+    pub fn at_sorted(&self, t: f64, cursor: &mut usize) -> (f64, f64) {
+        if self.kind == Kind::Constant {
+            return (self.value_in(0, t), self.derivative_in(0, t));
+        }
+        while *cursor < self.times.len() && self.times[*cursor] < t {
+            *cursor += 1;
+        }
+        let k = cursor.saturating_sub(1).min(self.coef.len() - 1);
+        let v = if self.kind == Kind::Steps && t <= self.times[0] { self.initial } else { self.value_in(k, t) };
+        (v, self.derivative_in(k, t))
+    }
 }

@@ -121,3 +121,28 @@ fn max_steps_counts_the_whole_simulation() {
     assert!(msg.contains("more than 50 steps"), "{msg}");
     assert!(capped.stats.n_accepted + capped.stats.n_rejected <= 50, "{:?}", capped.stats);
 }
+
+/// `Signal::at_sorted` (a forward walk over sorted times) gives what
+/// `value` and `derivative` give, at knots, between them and at the ends,
+/// for every kind of signal.
+#[test]
+fn at_sorted_equals_value_and_derivative() {
+    let times = [0.0, 0.1, 0.25, 0.4, 1.0];
+    let coef = [[0.3, 1.0, -2.0, 0.5], [0.2, 0.0, 3.0, 1.0], [0.9, -1.0, 0.0, 0.0], [0.1, 0.2, 0.3, 0.4]];
+    let c = [[0.7, 0.0, 0.0, 0.0]];
+    let sigs = [
+        Signal { kind: Kind::Continuous, times: &times, coef: &coef, initial: 0.3 },
+        steps(&times, &coef, 0.55),
+        Signal::constant(&c),
+    ];
+    let mut ts: Vec<f64> = (0..=200).map(|i| i as f64 / 200.0).collect();
+    ts.extend_from_slice(&times);
+    ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    for sig in &sigs {
+        let mut cursor = 0;
+        for &t in &ts {
+            let (v, d) = sig.at_sorted(t, &mut cursor);
+            assert_eq!((v.to_bits(), d.to_bits()), (sig.value(t).to_bits(), sig.derivative(t).to_bits()), "{:?} at {t}", sig.kind);
+        }
+    }
+}
