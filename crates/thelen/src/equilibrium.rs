@@ -123,6 +123,7 @@ use crate::curves::{
     TENDON_FLOOR, TOE_STRAIN_FRACTION,
 };
 use crate::error::ThelenError;
+use crate::lanes::cos_from_width_ratio;
 pub use crate::lanes::{exp_polynomial, ln_1p_guess};
 use crate::muscle::{cos_pennation, Muscle};
 
@@ -536,13 +537,7 @@ impl<const L: usize> Lanes<L> {
         let g = if d > 0.0 { (d * d + w * w).sqrt() } else { l0 };
         let x = g * self.inv_l0[i];
         let q = w / g;
-        let cos_alpha = if q <= 0.0 {
-            1.0
-        } else if q >= 1.0 {
-            0.0
-        } else {
-            (1.0 - q * q).sqrt()
-        };
+        let cos_alpha = cos_from_width_ratio(q);
         let dd = x - 1.0;
         let fl = exp_polynomial(-(dd * dd) * self.inv_kshape_active[i]);
         let e0m = self.e0m[i];
@@ -579,13 +574,7 @@ impl<const L: usize> Lanes<L> {
             let norm_fiber_length = lm * self.inv_l0[i];
             // cos_pennation, branch-free (lM > w > 0 or w = 0 inside the search domain)
             let q = self.w[i] * inv_lm;
-            let cos_alpha = if q <= 0.0 {
-                1.0
-            } else if q >= 1.0 {
-                0.0
-            } else {
-                (1.0 - q * q).sqrt()
-            };
+            let cos_alpha = cos_from_width_ratio(q);
             let tendon_length = self.lmt[i] - lm * cos_alpha;
             let e = tendon_length * self.inv_lts[i] - 1.0;
             let e_toe = self.e_toe[i];

@@ -98,6 +98,19 @@ pub fn ln_1p_guess(u: f64) -> f64 {
     k * std::f64::consts::LN_2 + 2.0 * s * p
 }
 
+/// cos(alpha) from `x = w / lM`, as `muscle::cos_pennation` computes it,
+/// without branches: 1 at `x <= 0`, 0 at `x >= 1`, else `sqrt(1 - x^2)`.
+#[inline(always)]
+pub fn cos_from_width_ratio(x: f64) -> f64 {
+    if x <= 0.0 {
+        1.0
+    } else if x >= 1.0 {
+        0.0
+    } else {
+        (1.0 - x * x).sqrt()
+    }
+}
+
 /// `L` muscles' constants, one array per quantity (see [`MuscleLanes::set`]):
 /// the parameters the derivatives use, and the reciprocals and products of
 /// them that let [`MuscleLanes::rates`] multiply where `muscle.rs` divides
@@ -293,13 +306,7 @@ impl<const L: usize> MuscleLanes<L> {
             // muscle::fiber_kinetics
             let norm_fiber_length = lm * self.inv_l0[i];
             let x = if lm == 0.0 { 0.0 } else { w / lm };
-            let cos_alpha = if x <= 0.0 {
-                1.0
-            } else if x >= 1.0 {
-                0.0
-            } else {
-                (1.0 - x * x).sqrt()
-            };
+            let cos_alpha = cos_from_width_ratio(x);
             let tendon_length = lmt[i] - lm * cos_alpha;
             let e = tendon_length * self.inv_lts[i] - 1.0;
             // curves::tendon_force_length_with
