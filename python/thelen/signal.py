@@ -23,6 +23,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import math
+
 import numpy as np
 
 __all__ = ["Signal", "as_signal"]
@@ -116,6 +118,10 @@ class Signal:
     # -- constructors ---------------------------------------------------------
     @classmethod
     def constant(cls, value: Any) -> "Signal":
+        if type(value) in (float, int) and math.isfinite(value):  # the common case, without NumPy's checks
+            coef = np.zeros((1, 1, 4))
+            coef[0, 0, 0] = value
+            return cls("constant", None, np.array(float(value)), coef)
         v = _values(value, None, "Signal.constant")
         if v.ndim > 1:
             raise ValueError(f"Signal.constant: value must be a scalar or (N,) per muscle, got shape {v.shape}")
@@ -224,6 +230,8 @@ def as_signal(x: Any, t: np.ndarray | None = None, name: str = "signal", kind: s
     """A Signal from a Signal, a scalar / per-muscle constant, or samples on ``t``."""
     if isinstance(x, Signal):
         return x
+    if type(x) in (float, int) and math.isfinite(x):
+        return Signal.constant(x)
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError):

@@ -134,7 +134,11 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
     if packed is not None and packed[0] == (name, lo, hi):
         return packed[1]
     v = np.asarray(sig.values)
-    if (v < lo).any() or (hi is not None and (v > hi).any()):
+    if v.ndim == 0:  # one constant: plain comparisons (NaN is refused by Signal)
+        out_of_range = not (float(v) >= lo and (hi is None or float(v) <= hi))
+    else:
+        out_of_range = bool((v < lo).any() or (hi is not None and (v > hi).any()))
+    if out_of_range:
         idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
         raise ValueError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}")
@@ -239,6 +243,10 @@ def simulate(
     def initial(x, name, lo, hi):
         if x is None:
             return np.full(1, np.nan)
+        if type(x) in (float, int):  # the common case, without NumPy's checks (errors: below)
+            xf = float(x)
+            if math.isfinite(xf) and xf >= lo and (hi is None or xf <= hi) and not (name == "initial_fiber_length" and xf <= 0):
+                return np.full(1, xf)
         arr = as_float(name, x)
         if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
             raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
