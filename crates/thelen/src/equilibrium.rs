@@ -123,9 +123,8 @@ use crate::curves::{
     TENDON_FLOOR, TOE_STRAIN_FRACTION,
 };
 use crate::error::ThelenError;
-use crate::lanes::cos_from_width_ratio;
 pub use crate::lanes::{exp_polynomial, ln_1p_guess};
-use crate::muscle::{cos_pennation, Muscle};
+use crate::muscle::{cos_from_width_ratio, cos_pennation, Muscle};
 
 /// The shortest fiber length searched, in optimal fiber lengths (unpennated muscle).
 pub const MIN_NORM_FIBER_LENGTH: f64 = 1e-6;

@@ -17,7 +17,7 @@
 #![allow(clippy::needless_range_loop, clippy::manual_clamp)] // index loops over lanes: what the vectorizer sees; NaN-propagating selects
 
 use crate::curves::{EPSILON, EXTRAP, FTOE, KTOE, TENDON_FLOOR};
-use crate::muscle::{Muscle, SINGULAR_FORCE};
+use crate::muscle::{cos_from_width_ratio, Muscle, SINGULAR_FORCE};
 
 /// Which vector instructions `simulate::simulate_many_on` and
 /// `equilibrium::solve_group_on` compile their lanes for (a test hook: every
@@ -96,19 +96,6 @@ pub fn ln_1p_guess(u: f64) -> f64 {
     let p = (1.0 + s2 * (1.0 / 3.0))
         + s4 * ((1.0 / 5.0 + s2 * (1.0 / 7.0)) + s4 * ((1.0 / 9.0 + s2 * (1.0 / 11.0)) + s4 * (1.0 / 13.0)));
     k * std::f64::consts::LN_2 + 2.0 * s * p
-}
-
-/// cos(alpha) from `x = w / lM`, as `muscle::cos_pennation` computes it,
-/// without branches: 1 at `x <= 0`, 0 at `x >= 1`, else `sqrt(1 - x^2)`.
-#[inline(always)]
-pub fn cos_from_width_ratio(x: f64) -> f64 {
-    if x <= 0.0 {
-        1.0
-    } else if x >= 1.0 {
-        0.0
-    } else {
-        (1.0 - x * x).sqrt()
-    }
 }
 
 /// `L` muscles' constants, one array per quantity (see [`MuscleLanes::set`]):

@@ -39,7 +39,14 @@ pub fn pennation_from_width(fiber_length: f64, muscle_width: f64) -> (f64, f64) 
 /// cos(alpha) alone, from the muscle width: the hot path needs no trigonometry.
 #[inline(always)]
 pub fn cos_pennation(fiber_length: f64, muscle_width: f64) -> f64 {
-    let x = if fiber_length == 0.0 { 0.0 } else { muscle_width / fiber_length };
+    cos_from_width_ratio(if fiber_length == 0.0 { 0.0 } else { muscle_width / fiber_length })
+}
+
+/// cos(alpha) from `x = w / lM` (sin(alpha)): 1 at `x <= 0`, 0 at `x >= 1`
+/// (pennation pi/2), else `sqrt(1 - x^2)`. Selects only, so loops over lanes
+/// vectorize it (`lanes`, `equilibrium`).
+#[inline(always)]
+pub fn cos_from_width_ratio(x: f64) -> f64 {
     if x <= 0.0 {
         1.0
     } else if x >= 1.0 {
