@@ -124,6 +124,7 @@ use crate::curves::{
 };
 use crate::error::ThelenError;
 pub use crate::lanes::{exp_polynomial, ln_1p_guess};
+use crate::lanes::{ForceLength, MuscleLanes};
 use crate::muscle::{cos_from_width_ratio, cos_pennation, Muscle};
 
 /// The shortest fiber length searched, in optimal fiber lengths (unpennated muscle).
@@ -397,29 +398,15 @@ fn solve_group_lanes<const L: usize>(
 /// [`LANES`] problems side by side (one array per quantity), for [`Lanes::eval`].
 #[derive(Debug, Clone, Copy)]
 struct Lanes<const L: usize> {
+    /// The muscles' constants, as the simulation's kernel has them.
+    m: MuscleLanes<L>,
     lmt: [f64; L],
     af: [f64; L],
     mono_slope: [f64; L],
-    l0: [f64; L],
-    w: [f64; L],
-    lts: [f64; L],
-    kshape_active: [f64; L],
-    e0m: [f64; L],
-    kpe: [f64; L],
-    exp_kpe: [f64; L],
-    e_toe: [f64; L],
-    k_lin: [f64; L],
-    // reciprocals and factors, so that an evaluation divides twice only:
-    // 1/l0, 1/lTs, 1/gamma, kPE/e0M, 1/exp(kPE), KTOE/eps_toe, 2/(gamma l0), kPE/(e0M l0)
-    inv_l0: [f64; L],
-    inv_lts: [f64; L],
-    inv_kshape_active: [f64; L],
-    kpe_e0m: [f64; L],
-    inv_exp_kpe: [f64; L],
+    // what only the residual's derivative, the guess and the monotonicity
+    // proof need: 2/(gamma l0), kPE/(e0M l0), 1/k_lin, max(-dfl/dlM) lTs (1 + 1e-9)
     dfl_factor: [f64; L],
     dfpe_factor: [f64; L],
-    dtoe_factor: [f64; L],
-    /// 1/k_lin, and max(-dfl/dlM) lTs (1 + 1e-9) (the guess, the monotonicity proof)
     inv_k_lin: [f64; L],
     mono_factor: [f64; L],
 }
@@ -436,26 +423,12 @@ impl<const L: usize> Default for Lanes<L> {
     fn default() -> Self {
         let z = [0.0; L];
         Lanes {
+            m: MuscleLanes::default(),
             lmt: z,
             af: z,
             mono_slope: z,
-            l0: z,
-            w: z,
-            lts: z,
-            kshape_active: z,
-            e0m: z,
-            kpe: z,
-            exp_kpe: z,
-            e_toe: z,
-            k_lin: z,
-            inv_l0: z,
-            inv_lts: z,
-            inv_kshape_active: z,
-            kpe_e0m: z,
-            inv_exp_kpe: z,
             dfl_factor: z,
             dfpe_factor: z,
-            dtoe_factor: z,
             inv_k_lin: z,
             mono_factor: z,
         }
@@ -466,24 +439,10 @@ impl<const L: usize> Lanes<L> {
     /// Lane `i`'s muscle constants.
     fn set_muscle(&mut self, i: usize, m: &Muscle) {
         let p = &m.p;
-        self.l0[i] = p.optimal_fiber_length;
-        self.w[i] = m.muscle_width;
-        self.lts[i] = p.tendon_slack_length;
-        self.kshape_active[i] = p.kshape_active;
-        self.e0m[i] = p.fmax_muscle_strain;
-        self.kpe[i] = p.kshape_passive;
-        self.exp_kpe[i] = m.exp_kshape_passive;
-        self.e_toe[i] = TOE_STRAIN_FRACTION * p.fmax_tendon_strain;
-        self.k_lin[i] = KLIN_NUMERATOR / p.fmax_tendon_strain;
-        self.inv_l0[i] = 1.0 / p.optimal_fiber_length;
-        self.inv_lts[i] = 1.0 / p.tendon_slack_length;
-        self.inv_kshape_active[i] = 1.0 / p.kshape_active;
-        self.kpe_e0m[i] = p.kshape_passive / p.fmax_muscle_strain;
-        self.inv_exp_kpe[i] = 1.0 / m.exp_kshape_passive;
+        self.m.set_force_length(i, m);
         self.dfl_factor[i] = 2.0 / (p.kshape_active * p.optimal_fiber_length);
         self.dfpe_factor[i] = p.kshape_passive / p.fmax_muscle_strain / p.optimal_fiber_length;
-        self.dtoe_factor[i] = KTOE / self.e_toe[i];
-        self.inv_k_lin[i] = 1.0 / self.k_lin[i];
+        self.inv_k_lin[i] = 1.0 / m.k_lin;
         // as `Problem::new`: max over lM of -dfl/dlM = sqrt(2 / (gamma e)) / l0, times lTs, with a margin
         self.mono_factor[i] = (2.0 / (p.kshape_active * std::f64::consts::E)).sqrt() / p.optimal_fiber_length
             * p.tendon_slack_length
@@ -492,27 +451,8 @@ impl<const L: usize> Lanes<L> {
 
     /// Lane `to` gets lane `from`'s muscle constants.
     fn copy_muscle(&mut self, from: usize, to: usize) {
-        for a in [
-            &mut self.l0,
-            &mut self.w,
-            &mut self.lts,
-            &mut self.kshape_active,
-            &mut self.e0m,
-            &mut self.kpe,
-            &mut self.exp_kpe,
-            &mut self.e_toe,
-            &mut self.k_lin,
-            &mut self.inv_l0,
-            &mut self.inv_lts,
-            &mut self.inv_kshape_active,
-            &mut self.kpe_e0m,
-            &mut self.inv_exp_kpe,
-            &mut self.dfl_factor,
-            &mut self.dfpe_factor,
-            &mut self.dtoe_factor,
-            &mut self.inv_k_lin,
-            &mut self.mono_factor,
-        ] {
+        self.m.copy_force_length(from, to);
+        for a in [&mut self.dfl_factor, &mut self.dfpe_factor, &mut self.inv_k_lin, &mut self.mono_factor] {
             a[to] = a[from];
         }
     }
@@ -531,24 +471,24 @@ impl<const L: usize> Lanes<L> {
     #[inline(always)]
     fn guess(&self, i: usize) -> f64 {
         const TOE_LOG_SCALE: f64 = 19.085_536_923_187_668 / FTOE; // (exp(KTOE) - 1) / FTOE
-        let (l0, w, lts, lmt) = (self.l0[i], self.w[i], self.lts[i], self.lmt[i]);
+        let m = &self.m;
+        let (l0, w, lts, lmt) = (m.l0[i], m.w[i], m.lts[i], self.lmt[i]);
         let d = lmt - lts;
         let g = if d > 0.0 { (d * d + w * w).sqrt() } else { l0 };
-        let x = g * self.inv_l0[i];
+        let x = g * m.inv_l0[i];
         let q = w / g;
         let cos_alpha = cos_from_width_ratio(q);
         let dd = x - 1.0;
-        let fl = exp_polynomial(-(dd * dd) * self.inv_kshape_active[i]);
-        let e0m = self.e0m[i];
-        let fpe_exp = exp_polynomial(self.kpe_e0m[i] * dd) * self.inv_exp_kpe[i];
-        let fpe = if x > 1.0 + e0m { 1.0 + self.kpe_e0m[i] * (x - (1.0 + e0m)) } else { fpe_exp };
+        let fl = exp_polynomial(-(dd * dd) * m.inv_kshape_active[i]);
+        let fpe_exp = exp_polynomial(m.kpe_e0m[i] * dd) * m.inv_exp_kpe[i];
+        let fpe = if x > m.one_e0m[i] { 1.0 + m.kpe_e0m[i] * (x - m.one_e0m[i]) } else { fpe_exp };
         let f = cos_alpha * (self.af[i] * fl + fpe);
         let f1 = f - TENDON_FLOOR;
-        let toe = ln_1p_guess(f1 * TOE_LOG_SCALE) / self.dtoe_factor[i];
+        let toe = ln_1p_guess(f1 * TOE_LOG_SCALE) / m.ktoe_e_toe[i];
         let e = if f1 <= 0.0 {
             f * (1.0 / TENDON_FLOOR) - 1.0
         } else if f1 >= FTOE {
-            self.e_toe[i] + (f1 - FTOE) * self.inv_k_lin[i]
+            m.e_toe[i] + (f1 - FTOE) * self.inv_k_lin[i]
         } else {
             toe
         };
@@ -558,58 +498,45 @@ impl<const L: usize> Lanes<L> {
     }
 
     /// [`Problem::eval`] on every lane, branch-free: the same expressions,
-    /// with [`exp_polynomial`] for `exp` (within 2 ulp) and products with
-    /// reciprocals for the quotients by constants (two divisions per
-    /// evaluation are left: 1/lM and 1/cos(alpha)). The residual agrees with
-    /// `muscle.rs` to a few ulp of its terms (tested), which moves the root
-    /// by less than 1e-15 lM.
+    /// with the simulation kernel's force-length parts
+    /// (`MuscleLanes::force_length`: [`exp_polynomial`] for `exp`, within 2
+    /// ulp, and products with reciprocals for the quotients by constants;
+    /// two divisions per evaluation are left: 1/lM and 1/cos(alpha)). The
+    /// residual agrees with `muscle.rs` to a few ulp of its terms (tested),
+    /// which moves the root by less than 1e-15 lM.
     #[inline(always)]
     fn eval(&self, x: &[f64; L]) -> LanePoints<L> {
         let mut o = LanePoints { x: *x, r: [0.0; L], dr: [0.0; L], mono: [0; L] };
         const TOE_SCALE: f64 = FTOE / 19.085_536_923_187_668; // FTOE / (exp(KTOE) - 1)
+        let m = &self.m;
         for i in 0..L {
             let lm = x[i];
             let inv_lm = 1.0 / lm;
-            let norm_fiber_length = lm * self.inv_l0[i];
-            // cos_pennation, branch-free (lM > w > 0 or w = 0 inside the search domain)
-            let q = self.w[i] * inv_lm;
-            let cos_alpha = cos_from_width_ratio(q);
-            let tendon_length = self.lmt[i] - lm * cos_alpha;
-            let e = tendon_length * self.inv_lts[i] - 1.0;
-            let e_toe = self.e_toe[i];
-            let toe_exp = exp_polynomial(self.dtoe_factor[i] * e);
-            let fse = if e > e_toe {
-                self.k_lin[i] * (e - e_toe) + FTOE
-            } else if e > 0.0 {
-                TOE_SCALE * (toe_exp - 1.0)
-            } else {
-                0.0
-            } + TENDON_FLOOR * (1.0 + e);
-            let d = norm_fiber_length - 1.0;
-            let fl = exp_polynomial(-(d * d) * self.inv_kshape_active[i]);
-            let e0m = self.e0m[i];
-            let kpe_e0m = self.kpe_e0m[i];
-            let fpe_exp = exp_polynomial(kpe_e0m * d) * self.inv_exp_kpe[i];
-            let lengthened = norm_fiber_length > 1.0 + e0m;
-            let fpe = if lengthened { 1.0 + kpe_e0m * (norm_fiber_length - (1.0 + e0m)) } else { fpe_exp };
+            // w/lM as a product (lM > w > 0 or w = 0 inside the search domain)
+            let q = m.w[i] * inv_lm;
+            let ForceLength { cos_alpha, tendon_strain: e, fse, norm_fiber_length, fl, fpe, lengthened } =
+                m.force_length(i, lm, q, self.lmt[i]);
             let fa = self.af[i] * fl;
             o.r[i] = fse - cos_alpha * (fa + fpe);
 
+            // derivatives (they only steer; the values above decide)
+            let e_toe = m.e_toe[i];
             let dfse_de = TENDON_FLOOR
                 + if e > e_toe {
-                    self.k_lin[i]
+                    m.k_lin[i]
                 } else if e > 0.0 {
-                    self.dtoe_factor[i] * (fse - TENDON_FLOOR * (1.0 + e) + TOE_SCALE)
+                    m.ktoe_e_toe[i] * (fse - TENDON_FLOOR * (1.0 + e) + TOE_SCALE)
                 } else {
                     0.0
                 };
             let inv_cos = 1.0 / cos_alpha;
-            let de = -inv_cos * self.inv_lts[i];
+            let de = -inv_cos * m.inv_lts[i];
             let dcos = q * q * inv_cos * inv_lm;
+            let d = norm_fiber_length - 1.0;
             let dfl = -fl * d * self.dfl_factor[i];
             let dfpe = self.dfpe_factor[i] * if lengthened { 1.0 } else { fpe };
             o.dr[i] = dfse_de * de - (dcos * (fa + fpe) + cos_alpha * (self.af[i] * dfl + dfpe));
-            o.mono[i] = (dfse_de.min(self.k_lin[i] + TENDON_FLOOR) > self.mono_slope[i]) as u64;
+            o.mono[i] = (dfse_de.min(m.k_lin[i] + TENDON_FLOOR) > self.mono_slope[i]) as u64;
         }
         o
     }
@@ -689,7 +616,7 @@ impl<const L: usize> LaneStates<L> {
     #[inline(always)]
     fn start(&mut self, soa: &Lanes<L>, valid: &[bool; L]) {
         for i in 0..L {
-            let (l0, w, lmt) = (soa.l0[i], soa.w[i], soa.lmt[i]);
+            let (l0, w, lmt) = (soa.m.l0[i], soa.m.w[i], soa.lmt[i]);
             let lo = if w > MIN_NORM_FIBER_LENGTH * l0 { w } else { MIN_NORM_FIBER_LENGTH * l0 };
             let hi = (lmt * lmt + w * w).sqrt();
             let y = soa.guess(i);

@@ -104,10 +104,12 @@ pub fn ln_1p_guess(u: f64) -> f64 {
 /// by a constant.
 #[derive(Debug, Clone, Copy)]
 pub struct MuscleLanes<const L: usize> {
-    l0: [f64; L],
-    w: [f64; L],
-    e_toe: [f64; L],
-    k_lin: [f64; L],
+    // (the fields `equilibrium` uses too are crate-visible)
+    pub(crate) l0: [f64; L],
+    pub(crate) w: [f64; L],
+    pub(crate) lts: [f64; L],
+    pub(crate) e_toe: [f64; L],
+    pub(crate) k_lin: [f64; L],
     af: [f64; L],
     flen: [f64; L],
     damping: [f64; L],
@@ -116,16 +118,16 @@ pub struct MuscleLanes<const L: usize> {
     tau_act: [f64; L],
     tau_deact: [f64; L],
     /// 1/l0, 1/lTs, KTOE/eps_toe, 1/gamma, 1/exp(kPE), 1/eps_0^T, 1/eps_toe
-    inv_l0: [f64; L],
-    inv_lts: [f64; L],
-    ktoe_e_toe: [f64; L],
-    inv_kshape_active: [f64; L],
-    inv_exp_kpe: [f64; L],
+    pub(crate) inv_l0: [f64; L],
+    pub(crate) inv_lts: [f64; L],
+    pub(crate) ktoe_e_toe: [f64; L],
+    pub(crate) inv_kshape_active: [f64; L],
+    pub(crate) inv_exp_kpe: [f64; L],
     inv_e0t: [f64; L],
     inv_e_toe: [f64; L],
     /// 1 + eps_0^M, kPE/eps_0^M
-    one_e0m: [f64; L],
-    kpe_e0m: [f64; L],
+    pub(crate) one_e0m: [f64; L],
+    pub(crate) kpe_e0m: [f64; L],
     /// 1/af, 2 + 2/af, 1/(flen - 1), eps/af
     inv_af: [f64; L],
     two_af: [f64; L],
@@ -134,6 +136,20 @@ pub struct MuscleLanes<const L: usize> {
     /// 1/tau_act, 1/tau_deact
     inv_tau_act: [f64; L],
     inv_tau_deact: [f64; L],
+}
+
+/// What [`MuscleLanes::force_length`] gives for one lane.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ForceLength {
+    pub(crate) cos_alpha: f64,
+    pub(crate) tendon_strain: f64,
+    /// F^T / F0
+    pub(crate) fse: f64,
+    pub(crate) norm_fiber_length: f64,
+    pub(crate) fl: f64,
+    pub(crate) fpe: f64,
+    /// lM / l0 > 1 + eps_0^M: the passive curve's linear piece
+    pub(crate) lengthened: bool,
 }
 
 /// The derivatives and switching functions of every lane.
@@ -207,6 +223,7 @@ impl<const L: usize> Default for MuscleLanes<L> {
         let mut ml = MuscleLanes {
             l0: [0.0; L],
             w: [0.0; L],
+            lts: [0.0; L],
             e_toe: [0.0; L],
             k_lin: [0.0; L],
             af: [0.0; L],
@@ -243,10 +260,7 @@ impl<const L: usize> MuscleLanes<L> {
     /// Lane `i` gets muscle `m`.
     pub fn set(&mut self, i: usize, m: &Muscle) {
         let p = &m.p;
-        self.l0[i] = p.optimal_fiber_length;
-        self.w[i] = m.muscle_width;
-        self.e_toe[i] = m.toe_strain;
-        self.k_lin[i] = m.k_lin;
+        self.set_force_length(i, m);
         self.af[i] = p.af;
         self.flen[i] = p.flen;
         self.damping[i] = p.damping;
@@ -254,15 +268,8 @@ impl<const L: usize> MuscleLanes<L> {
         self.vmax0[i] = p.vmax0;
         self.tau_act[i] = p.activation_time_constant;
         self.tau_deact[i] = p.deactivation_time_constant;
-        self.inv_l0[i] = 1.0 / p.optimal_fiber_length;
-        self.inv_lts[i] = 1.0 / p.tendon_slack_length;
-        self.ktoe_e_toe[i] = KTOE / m.toe_strain;
-        self.inv_kshape_active[i] = 1.0 / p.kshape_active;
-        self.inv_exp_kpe[i] = 1.0 / m.exp_kshape_passive;
         self.inv_e0t[i] = 1.0 / p.fmax_tendon_strain;
         self.inv_e_toe[i] = 1.0 / m.toe_strain;
-        self.one_e0m[i] = 1.0 + p.fmax_muscle_strain;
-        self.kpe_e0m[i] = p.kshape_passive / p.fmax_muscle_strain;
         self.inv_af[i] = 1.0 / p.af;
         self.two_af[i] = 2.0 + 2.0 / p.af;
         self.inv_flen1[i] = 1.0 / (p.flen - 1.0);
@@ -271,12 +278,86 @@ impl<const L: usize> MuscleLanes<L> {
         self.inv_tau_deact[i] = 1.0 / p.deactivation_time_constant;
     }
 
+    /// Lane `i` gets what [`MuscleLanes::force_length`] needs of muscle `m`
+    /// (all the equilibrium needs; `set` does this and the rest).
+    pub(crate) fn set_force_length(&mut self, i: usize, m: &Muscle) {
+        let p = &m.p;
+        self.l0[i] = p.optimal_fiber_length;
+        self.w[i] = m.muscle_width;
+        self.lts[i] = p.tendon_slack_length;
+        self.e_toe[i] = m.toe_strain;
+        self.k_lin[i] = m.k_lin;
+        self.inv_l0[i] = 1.0 / p.optimal_fiber_length;
+        self.inv_lts[i] = 1.0 / p.tendon_slack_length;
+        self.ktoe_e_toe[i] = KTOE / m.toe_strain;
+        self.inv_kshape_active[i] = 1.0 / p.kshape_active;
+        self.inv_exp_kpe[i] = 1.0 / m.exp_kshape_passive;
+        self.one_e0m[i] = 1.0 + p.fmax_muscle_strain;
+        self.kpe_e0m[i] = p.kshape_passive / p.fmax_muscle_strain;
+    }
+
+    /// Lane `to` gets lane `from`'s [`MuscleLanes::set_force_length`] constants.
+    pub(crate) fn copy_force_length(&mut self, from: usize, to: usize) {
+        for a in [
+            &mut self.l0,
+            &mut self.w,
+            &mut self.lts,
+            &mut self.e_toe,
+            &mut self.k_lin,
+            &mut self.inv_l0,
+            &mut self.inv_lts,
+            &mut self.ktoe_e_toe,
+            &mut self.inv_kshape_active,
+            &mut self.inv_exp_kpe,
+            &mut self.one_e0m,
+            &mut self.kpe_e0m,
+        ] {
+            a[to] = a[from];
+        }
+    }
+
     /// A state and inputs of lane `i` at which every quantity is a normal
     /// number (for idle lanes): ((a, lM), (u, lMT)).
     pub fn benign_state(&self, i: usize) -> ([f64; 2], (f64, f64)) {
         let (l0, w) = (self.l0[i], self.w[i]);
         let lm = if l0 > w { l0 } else { 2.0 * w };
-        ([0.5, lm], (0.5, 1.0 / self.inv_lts[i] + lm))
+        ([0.5, lm], (0.5, self.lts[i] + lm))
+    }
+
+    /// The first half of `muscle::fiber_kinetics` on lane `i`: pennation,
+    /// tendon strain and the three force-length curves at fiber length `lm`
+    /// and muscle-tendon length `lmt`, given `x = w / lM` (each caller forms
+    /// it its own way). Shared by [`MuscleLanes::rates`] and the
+    /// equilibrium's residual.
+    #[inline(always)]
+    pub(crate) fn force_length(&self, i: usize, lm: f64, x: f64, lmt: f64) -> ForceLength {
+        const TOE_SCALE: f64 = FTOE / 19.085_536_923_187_668; // FTOE / (exp(KTOE) - 1)
+        let norm_fiber_length = lm * self.inv_l0[i];
+        let cos_alpha = cos_from_width_ratio(x);
+        let tendon_length = lmt - lm * cos_alpha;
+        let tendon_strain = tendon_length * self.inv_lts[i] - 1.0;
+        // curves::tendon_force_length_with
+        let e = tendon_strain;
+        let e_toe = self.e_toe[i];
+        let fse = if e > e_toe {
+            self.k_lin[i] * (e - e_toe) + FTOE
+        } else if e > 0.0 {
+            TOE_SCALE * (exp_polynomial(self.ktoe_e_toe[i] * e) - 1.0)
+        } else {
+            0.0
+        } + TENDON_FLOOR * (1.0 + e);
+        // curves::active_force_length
+        let xn = norm_fiber_length;
+        let fl = exp_polynomial(-((xn - 1.0) * (xn - 1.0)) * self.inv_kshape_active[i]);
+        // curves::passive_force_length_with
+        let kpe_e0m = self.kpe_e0m[i];
+        let lengthened = xn > self.one_e0m[i];
+        let fpe = if lengthened {
+            1.0 + kpe_e0m * (xn - self.one_e0m[i])
+        } else {
+            exp_polynomial(kpe_e0m * (xn - 1.0)) * self.inv_exp_kpe[i]
+        };
+        ForceLength { cos_alpha, tendon_strain, fse, norm_fiber_length, fl, fpe, lengthened }
     }
 
     /// The state derivatives and switching functions of every lane at
@@ -285,38 +366,16 @@ impl<const L: usize> MuscleLanes<L> {
     #[inline(always)]
     pub fn rates(&self, u: &[f64; L], y: &[[f64; L]; 2], lmt: &[f64; L], vmt: &[f64; L]) -> Rates<L> {
         let mut o = Rates { d: [[0.0; L]; 2], g: [[0.0; L]; NSWITCH], ok: [false; L] };
-        const TOE_SCALE: f64 = FTOE / 19.085_536_923_187_668; // FTOE / (exp(KTOE) - 1)
         for i in 0..L {
             let (a, lm) = (y[0][i], y[1][i]);
             o.ok[i] = lm > 0.0 && lm.is_finite() && a.is_finite();
             let (l0, w) = (self.l0[i], self.w[i]);
             // muscle::fiber_kinetics
-            let norm_fiber_length = lm * self.inv_l0[i];
             let x = if lm == 0.0 { 0.0 } else { w / lm };
-            let cos_alpha = cos_from_width_ratio(x);
-            let tendon_length = lmt[i] - lm * cos_alpha;
-            let e = tendon_length * self.inv_lts[i] - 1.0;
-            // curves::tendon_force_length_with
-            let e_toe = self.e_toe[i];
-            let fse = if e > e_toe {
-                self.k_lin[i] * (e - e_toe) + FTOE
-            } else if e > 0.0 {
-                TOE_SCALE * (exp_polynomial(self.ktoe_e_toe[i] * e) - 1.0)
-            } else {
-                0.0
-            } + TENDON_FLOOR * (1.0 + e);
-            // curves::active_force_length
-            let xn = norm_fiber_length;
-            let fl = exp_polynomial(-((xn - 1.0) * (xn - 1.0)) * self.inv_kshape_active[i]);
+            let ForceLength { cos_alpha, tendon_strain: e, fse, norm_fiber_length: xn, fl, fpe, .. } =
+                self.force_length(i, lm, x, lmt[i]);
             let af_a = if a < EPSILON { EPSILON } else { a };
             let fa = af_a * fl;
-            // curves::passive_force_length_with
-            let kpe_e0m = self.kpe_e0m[i];
-            let fpe = if xn > self.one_e0m[i] {
-                1.0 + kpe_e0m * (xn - self.one_e0m[i])
-            } else {
-                exp_polynomial(kpe_e0m * (xn - 1.0)) * self.inv_exp_kpe[i]
-            };
             let fce = fse / cos_alpha - fpe;
             // curves::force_velocity_inverse (each branch's formula only in its branch)
             let (flen, d) = (self.flen[i], self.damping[i]);
