@@ -16,25 +16,8 @@ use thelen::muscle::{evaluate, fiber_velocity, max_contraction_velocity, pennati
 use thelen::params::MuscleParams;
 use thelen::ThelenError;
 
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-fn soleus() -> MuscleParams {
-    MuscleParams {
-        max_isometric_force: 3549.0,
-        optimal_fiber_length: 0.05,
-        tendon_slack_length: 0.25,
-        pennation_angle_at_optimal: 0.4363,
-        ..Default::default()
-    }
-}
+mod common;
+use common::{rng, soleus};
 
 /// The seed's constants (unpennated and pennated) and random muscles.
 fn muscles() -> Vec<MuscleParams> {

@@ -12,15 +12,8 @@ use thelen::params::MuscleParams;
 use thelen::signal::{Kind, Signal};
 use thelen::simulate::{simulate, simulate_many, simulate_many_on, switches_of, Inputs, Options, Solution};
 
-fn rng(seed: u64) -> impl FnMut() -> f64 {
-    let mut s = seed;
-    move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+mod common;
+use common::rng;
 
 fn random_muscle(u: &mut impl FnMut() -> f64) -> MuscleParams {
     let p = MuscleParams {

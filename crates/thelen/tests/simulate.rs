@@ -7,15 +7,8 @@ use thelen::params::MuscleParams;
 use thelen::signal::{Kind, Signal};
 use thelen::simulate::{simulate, Inputs, Options};
 
-fn soleus() -> MuscleParams {
-    MuscleParams {
-        max_isometric_force: 3549.0,
-        optimal_fiber_length: 0.05,
-        tendon_slack_length: 0.25,
-        pennation_angle_at_optimal: 0.4363,
-        ..Default::default()
-    }
-}
+mod common;
+use common::soleus;
 
 fn steps<'a>(times: &'a [f64], coef: &'a [[f64; 4]], initial: f64) -> Signal<'a> {
     Signal { kind: Kind::Steps, times, coef, initial }
