@@ -159,7 +159,6 @@ pub fn residual(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64)
 }
 
 /// One muscle at fixed activation and muscle-tendon length.
-#[derive(Clone, Copy)]
 struct Problem<'a> {
     m: &'a Muscle,
     /// max(a, EPSILON), as `force_velocity_inverse` floors it.
@@ -171,7 +170,7 @@ struct Problem<'a> {
 }
 
 /// The residual and what the search needs at one fiber length.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 struct Point {
     x: f64,
     r: f64,

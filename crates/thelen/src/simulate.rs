@@ -98,14 +98,10 @@ pub struct Inputs<'a> {
     pub mtu_length: Signal<'a>,
 }
 
-/// The switching functions at one state, NaN where undefined (F^CE at pennation pi/2).
-#[inline]
-pub fn switches(m: &Muscle, excitation: f64, activation: f64, fiber_length: f64, mtu_length: f64) -> [f64; NSWITCH] {
-    let k = muscle::fiber_kinetics(m, activation, fiber_length, mtu_length, 0.0);
-    switches_of(m, excitation, activation, fiber_length, &k)
-}
-
-/// The switching functions from the quantities the fiber velocity was computed from.
+/// The switching functions from the quantities the fiber velocity was
+/// computed from, NaN where undefined (F^CE at pennation pi/2). The
+/// simulation computes them in `lanes::MuscleLanes::rates` (to a few ulp of
+/// these; tested), this is their plain form.
 #[inline]
 pub fn switches_of(m: &Muscle, excitation: f64, activation: f64, fiber_length: f64, k: &muscle::Kinetics) -> [f64; NSWITCH] {
     let p = &m.p;
