@@ -270,7 +270,7 @@ fn simulate_lanes<const L: usize, F: FnMut(usize, Solution)>(jobs: &[Job], t_out
                     break;
                 }
                 let run = runs[i].take().unwrap();
-                emit(run.job, run.sol);
+                emit(run.job, run.track.sol);
             }
         }
         if !any {
@@ -342,12 +342,7 @@ fn domain_error(fiber_length: f64) -> ThelenError {
 /// [`simulate_many`]): knot-to-knot segments, events, outputs.
 struct Run<'a> {
     job: usize,
-    /// The muscle alone, for the evaluations outside the lockstep stages
-    /// (segment starts, event location): the same arithmetic.
-    m1: MuscleLanes<1>,
-    /// The current knot segment's input pieces, for `m1`.
-    u1: PieceLanes<1>,
-    l1: PieceLanes<1>,
+    alone: Alone,
     /// The pieces changed since the lockstep driver last copied them.
     pieces_changed: bool,
     exc: Signal<'a>,
@@ -360,8 +355,7 @@ struct Run<'a> {
     /// Segment ends: every knot strictly inside (t_start, t_end), then t_end.
     knots: Vec<f64>,
     solver: Dopri5<2>,
-    sol: Solution,
-    next_out: usize,
+    track: Track,
     t: f64,
     y: [f64; 2],
     h_next: f64,
@@ -370,15 +364,40 @@ struct Run<'a> {
     tb: f64,
     ku: usize,
     kl: usize,
-    signs: [i8; NSWITCH],
-    /// A knot segment has begun: its signs are still to be taken at its start.
-    signs_stale: bool,
     /// The integrator's current segment (from `t` to `tb` or an event) and the attempt in flight.
     seg: Option<Segment<2>>,
     attempt: Option<Attempt>,
+    done: bool,
+}
+
+/// One muscle evaluated alone, outside the lockstep stages (segment starts,
+/// event location), with the same arithmetic as a lane of them.
+struct Alone {
+    m: MuscleLanes<1>,
+    /// The current knot segment's input pieces.
+    u: PieceLanes<1>,
+    l: PieceLanes<1>,
+}
+
+impl Alone {
+    /// The derivatives and switching functions at (s, y).
+    fn rates(&self, s: f64, y: &[f64; 2]) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
+        let (u, _) = self.u.eval(&[s]);
+        let (lmt, vmt) = self.l.eval(&[s]);
+        let r = self.m.rates(&u, &[[y[0]], [y[1]]], &lmt, &vmt);
+        let g = std::array::from_fn(|k| r.g[k][0]);
+        (if r.ok[0] { Ok([r.d[0][0], r.d[1][0]]) } else { Err(domain_error(y[1])) }, g)
+    }
+}
+
+/// What the accepted steps of a run update: the switching functions' signs,
+/// the event being landed on, and the outputs.
+struct Track {
+    signs: [i8; NSWITCH],
     pending: Option<(usize, f64, i8)>,
     landed: Option<usize>,
-    done: bool,
+    next_out: usize,
+    sol: Solution,
 }
 
 impl<'a> Run<'a> {
@@ -390,8 +409,8 @@ impl<'a> Run<'a> {
             stats: Stats::default(),
             status: Ok(()),
         };
-        let mut m1 = MuscleLanes::<1>::default();
-        m1.set(0, &m);
+        let mut alone = Alone { m: MuscleLanes::default(), u: PieceLanes::default(), l: PieceLanes::default() };
+        alone.m.set(0, &m);
         let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
         solver.h_max = opts.h_max;
         solver.max_steps = opts.max_steps;
@@ -417,9 +436,7 @@ impl<'a> Run<'a> {
         }
         Run {
             job,
-            m1,
-            u1: PieceLanes::default(),
-            l1: PieceLanes::default(),
+            alone,
             pieces_changed: false,
             exc: inputs.excitation,
             mtu: inputs.mtu_length,
@@ -429,8 +446,7 @@ impl<'a> Run<'a> {
             width: m.muscle_width,
             knots,
             solver,
-            sol,
-            next_out: 1,
+            track: Track { signs: [0; NSWITCH], pending: None, landed: None, next_out: 1, sol },
             t,
             y: initial,
             h_next: 0.0,
@@ -438,24 +454,10 @@ impl<'a> Run<'a> {
             tb: f64::NAN,
             ku: 0,
             kl: 0,
-            signs: [0; NSWITCH],
-            signs_stale: false,
             seg: None,
             attempt: None,
-            pending: None,
-            landed: None,
             done,
         }
-    }
-
-    /// The derivatives and switching functions at (s, y), alone (the same
-    /// arithmetic as a lane of the lockstep stages).
-    fn rates1(&self, s: f64, y: &[f64; 2]) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
-        let (u, _) = self.u1.eval(&[s]);
-        let (lmt, vmt) = self.l1.eval(&[s]);
-        let r = self.m1.rates(&u, &[[y[0]], [y[1]]], &lmt, &vmt);
-        let g = std::array::from_fn(|k| r.g[k][0]);
-        (if r.ok[0] { Ok([r.d[0][0], r.d[1][0]]) } else { Err(domain_error(y[1])) }, g)
     }
 
     fn fail(&mut self, e: Dopri5Error<ThelenError>) {
@@ -464,12 +466,12 @@ impl<'a> Run<'a> {
             Dopri5Error::TooManySteps { t, .. } => Dopri5Error::TooManySteps { t, max_steps: self.max_steps },
             e => e,
         };
-        self.sol.status = Err(integration_error(e));
+        self.track.sol.status = Err(integration_error(e));
         self.finish();
     }
 
     fn finish(&mut self) {
-        let (sol, solver) = (&mut self.sol, &self.solver);
+        let (sol, solver) = (&mut self.track.sol, &self.solver);
         finish_stats(sol, solver);
         self.done = true;
     }
@@ -482,32 +484,31 @@ impl<'a> Run<'a> {
                 return false;
             }
             if self.seg.is_none() {
-                if !self.in_knot_segment {
-                    // the next knot segment: its input pieces, and the signs at its start
+                let knot_segment_starts = !self.in_knot_segment;
+                if knot_segment_starts {
+                    // the next knot segment: its input pieces (the signs at its start below)
                     let Some(&tb) = self.knots.iter().find(|&&tb| tb > self.t) else {
                         self.finish();
                         return false;
                     };
                     self.tb = tb;
-                    self.sol.stats.n_segments += 1;
+                    self.track.sol.stats.n_segments += 1;
                     self.ku = self.exc.piece_in(self.t, tb);
                     self.kl = self.mtu.piece_in(self.t, tb);
-                    self.u1.set(0, &self.exc, self.ku);
-                    self.l1.set(0, &self.mtu, self.kl);
+                    self.alone.u.set(0, &self.exc, self.ku);
+                    self.alone.l.set(0, &self.mtu, self.kl);
                     self.pieces_changed = true;
-                    self.signs_stale = true;
                     self.in_knot_segment = true;
                 }
                 // f(t, y) for the integrator, and the signs at a knot segment's start: one evaluation
-                let (f_start, g_start) = self.rates1(self.t, &self.y);
-                if self.signs_stale {
+                let (f_start, g_start) = self.alone.rates(self.t, &self.y);
+                if knot_segment_starts {
                     for k in 0..NSWITCH {
-                        self.signs[k] = sign(g_start[k]);
+                        self.track.signs[k] = sign(g_start[k]);
                     }
-                    self.signs_stale = false;
                 }
-                self.pending = None;
-                self.landed = None;
+                self.track.pending = None;
+                self.track.landed = None;
                 // `max_steps` counts the attempts of the whole simulation
                 let used = self.solver.stats.n_accepted + self.solver.stats.n_rejected;
                 if used >= self.max_steps {
@@ -516,19 +517,18 @@ impl<'a> Run<'a> {
                 }
                 self.solver.max_steps = self.max_steps - used;
                 let (t, y, tb, h_next) = (self.t, self.y, self.tb, self.h_next);
-                let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
+                let alone = &self.alone;
                 let mut f_start = Some(f_start);
-                let begun = solver.begin_segment(
+                let begun = self.solver.begin_segment(
                     &mut |s: f64, yy: &[f64; 2]| match f_start.take() {
                         Some(f) if s == t && *yy == y => f,
-                        _ => self.rates1(s, yy).0,
+                        _ => alone.rates(s, yy).0,
                     },
                     t,
                     y,
                     tb,
                     h_next,
                 );
-                self.solver = solver;
                 match begun {
                     Ok(Begin::Segment(seg)) => self.seg = Some(seg),
                     Ok(Begin::Empty(end)) => {
@@ -561,8 +561,8 @@ impl<'a> Run<'a> {
         self.y = end.y;
         self.h_next = end.h_next;
         if end.stopped {
-            self.sol.stats.n_events += 1;
-            if self.landed == Some(NSWITCH - 1) && self.y[1] < self.width {
+            self.track.sol.stats.n_events += 1;
+            if self.track.landed == Some(NSWITCH - 1) && self.y[1] < self.width {
                 self.y[1] = self.width; // the fiber has reached the muscle width
             }
             if self.t < self.tb {
@@ -577,24 +577,31 @@ impl<'a> Run<'a> {
     fn take(&mut self, st: Result<&Step<2>, Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
         let at = self.attempt.take().unwrap();
         let mut seg = self.seg.take().unwrap();
-        let mut solver = std::mem::replace(&mut self.solver, Dopri5::new(0.0, 0.0));
-        let concluded = {
-            let this = &mut *self;
-            let mut on_step = |st: &Step<2>| this.on_step(st, g1);
-            solver.conclude(&mut seg, &at, st, &mut on_step)
-        };
-        self.solver = solver;
+        let (alone, track) = (&self.alone, &mut self.track);
+        let (t_out, events, width) = (self.t_out, self.events, self.width);
+        let mut on_step = |st: &Step<2>| track.on_step(alone, t_out, events, width, st, g1);
+        let concluded = self.solver.conclude(&mut seg, &at, st, &mut on_step);
         match concluded {
             Ok(None) => self.seg = Some(seg),
             Ok(Some(end)) => self.segment_ended(end),
             Err(e) => self.fail(e),
         }
     }
+}
 
+impl Track {
     /// An accepted step: events (a kink inside it stops the step there), outputs.
-    fn on_step(&mut self, st: &Step<2>, g1: &[f64; NSWITCH]) -> Control {
-        if self.events {
-            let g_at = |s: f64, y: &[f64; 2]| self.rates1(s, y).1;
+    fn on_step(
+        &mut self,
+        alone: &Alone,
+        t_out: &[f64],
+        events: bool,
+        width: f64,
+        st: &Step<2>,
+        g1: &[f64; NSWITCH],
+    ) -> Control {
+        if events {
+            let g_at = |s: f64, y: &[f64; 2]| alone.rates(s, y).1;
             let mut first: Option<(usize, f64, i8)> = None;
             for k in 0..NSWITCH {
                 let s0 = self.signs[k];
@@ -635,11 +642,11 @@ impl<'a> Run<'a> {
             }
         }
         // outputs in (t0, t1]
-        let n_out = self.t_out.len();
-        while self.next_out < n_out && self.t_out[self.next_out] <= st.t1 {
-            let yo = st.dense(self.t_out[self.next_out]);
+        let n_out = t_out.len();
+        while self.next_out < n_out && t_out[self.next_out] <= st.t1 {
+            let yo = st.dense(t_out[self.next_out]);
             self.sol.activation[self.next_out] = yo[0];
-            self.sol.fiber_length[self.next_out] = if self.width > 0.0 { yo[1].max(self.width) } else { yo[1] };
+            self.sol.fiber_length[self.next_out] = if width > 0.0 { yo[1].max(width) } else { yo[1] };
             self.next_out += 1;
         }
         Control::Continue
