@@ -11,9 +11,10 @@ import pytest
 from thelen import FileFormatError, Signal, UnknownMuscleError
 from thelen.io import control_name, controls_for, read_controls, read_osim, read_sto
 
+from broken_files import assert_broken
+
 HERE = Path(__file__).resolve().parent
 DATA = HERE / "data"
-BROKEN = DATA / "broken"
 TRIAL = DATA / "leg6dof9musc_os2x"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 needs_shared = pytest.mark.skipif(
@@ -138,10 +139,7 @@ def test_controls_for_unknown_muscle():
     ],
 )
 def test_broken_controls(name, problem):
-    path = BROKEN / name
-    with pytest.raises(FileFormatError) as ei:
-        read_controls(path)
-    assert str(path) in str(ei.value) and problem in str(ei.value)
+    assert_broken(read_controls, name, problem)
 
 
 def test_missing_controls_file(tmp_path):

@@ -17,9 +17,10 @@ import pytest
 from thelen import FileFormatError, MuscleParams, UnknownMuscleError
 from thelen.io import NEW_DEFAULTS, OsimModel, opensim_era, read_osim
 
+from broken_files import BROKEN, assert_broken
+
 HERE = Path(__file__).resolve().parent
 DATA = HERE / "data"
-BROKEN = DATA / "broken"
 # the repository is checked out next to shared/ (see shared/data/SOURCES.md)
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -346,12 +347,8 @@ def test_model_without_thelen_muscles(tmp_path):
     ],
 )
 def test_broken_models(name, problem):
-    path = BROKEN / name
-    with pytest.raises(FileFormatError) as ei:
-        read_osim(path)
-    msg = str(ei.value)
-    assert str(path) in msg and problem in msg
-    if "bad_muscle" in path.read_text():
+    msg = assert_broken(read_osim, name, problem)
+    if "bad_muscle" in (BROKEN / name).read_text():
         assert "muscle 'bad_muscle'" in msg
 
 

@@ -12,9 +12,10 @@ from thelen import FileFormatError
 from thelen.io import StoTable, read_sto, write_sto
 from thelen.io import sto as sto_module
 
+from broken_files import assert_broken
+
 HERE = Path(__file__).resolve().parent
 DATA = HERE / "data"
-BROKEN = DATA / "broken"
 TRIAL = DATA / "leg6dof9musc_os2x"
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 needs_shared = pytest.mark.skipif(
@@ -153,10 +154,7 @@ def test_version1_mot_with_crlf_trailing_tabs_and_prose():
     ],
 )
 def test_broken_sto(name, problem):
-    path = BROKEN / name
-    with pytest.raises(FileFormatError) as ei:
-        read_sto(path)
-    assert str(path) in str(ei.value) and problem in str(ei.value)
+    assert_broken(read_sto, name, problem)
 
 
 def test_missing_sto(tmp_path):
