@@ -34,26 +34,14 @@ from __future__ import annotations
 import argparse
 import os
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "python"))
+from _setup import HAVE_OSIM, ROOT, H  # noqa: E402  (puts python/ and tests/ on sys.path)
 
 import thelen  # noqa: E402
 import states as S  # noqa: E402  (tests/states.py)
-
-try:
-    import opensim_harness as H  # noqa: E402
-
-    HAVE_OSIM = H.AVAILABLE
-except Exception:  # pragma: no cover
-    H = None
-    HAVE_OSIM = False
 
 SOLEUS = dict(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25, pennation_angle_at_optimal=0.4363)
 

@@ -78,20 +78,10 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-sys.path.insert(0, str(ROOT / "python"))
+from _setup import HAVE_OSIM, H  # noqa: E402  (puts python/ and tests/ on sys.path)
 
 import thelen  # noqa: E402
 from thelen import Signal  # noqa: E402
-
-try:
-    import opensim_harness as H  # noqa: E402
-
-    HAVE_OSIM = H.AVAILABLE
-except Exception:  # pragma: no cover
-    H = None
-    HAVE_OSIM = False
 
 # the shared data sit beside the checkout (../shared/data)
 GAIT2392 = Path(
