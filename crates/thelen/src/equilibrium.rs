@@ -122,7 +122,7 @@ use crate::curves::{
     KLIN_NUMERATOR, KTOE, TENDON_FLOOR, TOE_STRAIN_FRACTION,
 };
 use crate::error::ThelenError;
-pub use crate::lanes::{exp_polynomial, ln_1p_guess};
+pub use crate::fastmath::{exp_polynomial, ln_1p_guess};
 use crate::lanes::{ForceLength, MuscleLanes};
 use crate::muscle::{cos_from_width_ratio, cos_pennation, Muscle};
 

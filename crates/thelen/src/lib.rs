@@ -10,13 +10,15 @@
 //!
 //! One file per concept: `params`, `curves`, `muscle`, `equilibrium`,
 //! `dopri5` (the integrator), `batch` (rayon over independent muscles),
-//! `lanes` (many muscles side by side, vectorized), `error`.
+//! `lanes` (many muscles side by side, vectorized), `fastmath` (the
+//! branch-free `exp` and `ln(1 + u)` of the lanes), `error`.
 
 pub mod batch;
 pub mod curves;
 pub mod dopri5;
 pub mod equilibrium;
 pub mod error;
+pub mod fastmath;
 pub mod formulation;
 pub mod lanes;
 pub mod muscle;

@@ -28,7 +28,7 @@
 //!   keeps its own steps, segments and events, and the stages of their step
 //!   attempts are evaluated together by `lanes::MuscleLanes::rates`, which
 //!   the compiler vectorizes. Its arithmetic is `muscle::fiber_kinetics`'s
-//!   with `lanes::exp_polynomial` for `exp` (within 2 ulp), so the
+//!   with `fastmath::exp_polynomial` for `exp` (within 2 ulp), so the
 //!   right-hand side integrated agrees with `muscle::derivatives` to about
 //!   1e-13 relative (1e-10 in the secant extrapolations of the inverse
 //!   force-velocity relation, which divide by 1e-6), far below any

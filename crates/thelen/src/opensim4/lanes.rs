@@ -2,7 +2,7 @@
 //! [`super::muscle::fiber_kinetics`], [`super::muscle::fiber_velocity`] and
 //! [`super::muscle::activation_rate`], branch by branch, written without
 //! branches so that the compiler vectorizes it, with
-//! [`crate::lanes::exp_polynomial`] for `exp` (within 2 ulp) and products
+//! [`crate::fastmath::exp_polynomial`] for `exp` (within 2 ulp) and products
 //! with per-muscle reciprocals where `muscle.rs` divides by a constant. It
 //! agrees with `muscle.rs` to about 1e-13 relative (tested); a lane's bits
 //! do not depend on the other lanes or on the vector width.
@@ -26,7 +26,8 @@
 use super::curves::{EXP_KTOE_1, FTOE, KTOE};
 use super::muscle::Muscle;
 use crate::formulation::LaneKernel;
-use crate::lanes::{exp_polynomial, Rates, NSWITCH};
+use crate::fastmath::exp_polynomial;
+use crate::lanes::{Rates, NSWITCH};
 
 /// `L` muscles' constants, one array per quantity.
 #[derive(Debug, Clone, Copy)]
