@@ -82,17 +82,6 @@ def check_threads(threads: Any) -> int | None:
     return int(threads)
 
 
-def state_error(exc: ValueError, shape: tuple[int, ...]) -> ValueError:
-    """Turn the core's ValueError(message, flat_index) into one that names the index."""
-    if len(exc.args) == 2 and isinstance(exc.args[1], int):
-        msg, flat = exc.args
-        if shape:
-            idx = tuple(int(i) for i in np.unravel_index(flat, shape))
-            return ValueError(f"{msg} (at index {idx})")
-        return ValueError(msg)
-    return exc
-
-
 def _physical_memory() -> int:
     try:
         import os

@@ -840,20 +840,18 @@ def _equilibrium(params, activation, mtu, speed, method, names, table):
             out = equilibrium_fiber_length(params, activation, mtu, speed, method=method)
     except EquilibriumError as exc:
         where = f"{table.path}: " if table is not None else ""
-        raise _fail(f"{where}{_name_index(str(exc), names)}") from None
+        raise _fail(f"{where}{_name_index(exc, names)}") from None
     for w in caught:
         click.echo(f"thelen: note: {', '.join(names)}: {_one_line(str(w.message))}", err=True)
     return out
 
 
-def _name_index(message: str, names: Sequence[str]) -> str:
-    """Replace a leading 'at index (i, ...)' muscle index in a core message by the muscle's name, where it is clear."""
-    import re
-
-    mt = re.search(r"at index \((\d+)", message) or re.search(r"at index (\d+)", message)
-    if mt and int(mt.group(1)) < len(names):
-        return f"muscle {names[int(mt.group(1))]!r}: {message}"
-    return message
+def _name_index(exc: ThelenError, names: Sequence[str]) -> str:
+    """The error's message, led by the muscle's name where its ``index`` names one."""
+    index = exc.index[0] if isinstance(exc.index, tuple) and exc.index else exc.index
+    if isinstance(index, int) and 0 <= index < len(names):
+        return f"muscle {names[index]!r}: {exc}"
+    return str(exc)
 
 
 def _mtu_table(path: str, names: Sequence[str]):
@@ -1301,7 +1299,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
             try:
                 l0[idx] = np.asarray(equilibrium_fiber_length(pg, a0[idx], lmt0), dtype=float)
             except EquilibriumError as exc_:
-                raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(str(exc_), [names[i] for i in idx])}") from None
+                raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(exc_, [names[i] for i in idx])}") from None
 
     parts: list = []
 

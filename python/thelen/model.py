@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, state_error
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns
+from .errors import ThelenError
 
 __all__ = ["evaluate", "derivatives", "Evaluation", "Quantities", "OUTPUTS", "OUTPUTS_OPENSIM4"]
 
@@ -206,8 +207,9 @@ def evaluate(
 
     Raises
     ------
-    ValueError
-        An input outside its domain, naming the input, the value and the index.
+    thelen.errors.InputError
+        (a ValueError) An input outside its domain, naming the input, the
+        value and the index (attributes ``field``, ``value``, ``index``).
     """
     params = as_params(params)
     states = _states(("excitation",), activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, excitation=excitation, mtu_speed=mtu_speed)
@@ -231,8 +233,8 @@ def evaluate(
             n,
             check_threads(threads),
         )
-    except ValueError as exc:
-        raise state_error(exc, shape) from None
+    except ThelenError as exc:  # the core's typed error: its index in the caller's shape
+        raise exc._located(shape) from None
     data = {k: v.reshape(shape) for k, v in zip(outputs, outs)}
     if excitation is None:
         del data["activation_rate"]
@@ -273,6 +275,6 @@ def derivatives(
             n,
             check_threads(threads),
         )
-    except ValueError as exc:
-        raise state_error(exc, shape) from None
+    except ThelenError as exc:  # the core's typed error: its index in the caller's shape
+        raise exc._located(shape) from None
     return da.reshape(shape), dl.reshape(shape)

@@ -19,8 +19,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, state_error
-from .errors import EquilibriumError, SimulationError
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns
+from .errors import EquilibriumError, InputError, SimulationError, ThelenError
 from ._numeric import shown_value
 from .model import Quantities
 from .signal import Signal, as_signal
@@ -108,17 +108,25 @@ def equilibrium_fiber_length(
             bad = ~np.isfinite(v) | ((v <= 0) if k == "mtu_length" else False)
             if bad.any():
                 i = int(np.argmax(bad))
-                raise ValueError(f"{k} must be finite{' and > 0 m' if k == 'mtu_length' else ''}, got {v[i]!r}")
+                expected = "finite and > 0 m" if k == "mtu_length" else "finite"
+                raise InputError(
+                    f"{k} must be {expected}, got {v[i]!r}",
+                    field=k, value=float(v[i]), expected=expected,
+                    index=tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None,
+                )
         out, status, iterations = _core.equilibrium_opensim(
             param_columns(params, shape), cols["activation"], cols["mtu_length"], cols["mtu_speed"], n, check_threads(threads)
         )
         failed = np.flatnonzero(status == 2)
         if failed.size:
             i = int(failed[0])
-            where = f" at index {tuple(int(j) for j in np.unravel_index(i, shape))}" if shape else ""
+            index = tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None
+            where = f" at index {index}" if shape else ""
             raise EquilibriumError(
                 f"OpenSim's initialisation found no equilibrium fiber length{where} in {int(iterations[i])} iterations "
-                f"({failed.size} of {n} failed): OpenSim 4.6 throws MuscleCannotEquilibrate there"
+                f"({failed.size} of {n} failed): OpenSim 4.6 throws MuscleCannotEquilibrate there",
+                index=index,
+                reason=f"no convergence in {int(iterations[i])} iterations (OpenSim 4.6 throws MuscleCannotEquilibrate)",
             )
         at_min = np.flatnonzero(status == 1)
         if at_min.size:
@@ -133,11 +141,8 @@ def equilibrium_fiber_length(
         return out.reshape(shape)
     try:
         out = _core.equilibrium(params.formulation, param_columns(params, shape), cols["activation"], cols["mtu_length"], n, check_threads(threads))
-    except ValueError as exc:
-        err = state_error(exc, shape)
-        if str(err).startswith("no isometric fiber length"):
-            raise EquilibriumError(str(err)) from None
-        raise err from None
+    except ThelenError as exc:  # the core's typed error (EquilibriumError, InputError): its index in the caller's shape
+        raise exc._located(shape) from None
     return out.reshape(shape)
 
 
@@ -416,22 +421,33 @@ def simulate(
     keys = ("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments")
     stats_d = {k: (st[0, i] if single else st[:, i]) for i, k in enumerate(keys)}
     stats_d = {k: np.asarray(v) for k, v in stats_d.items()}
+    # status: per muscle None, or its error as the core's typed exception
+    # (SimulationError with t for an integration failure; InputError or
+    # EquilibriumError for a failure before the first step, at the start time)
     status_s = []
-    for i, s in enumerate(status):
-        if s is None:
+    for e in status:
+        if e is None:
             status_s.append("success")
+        elif isinstance(e, SimulationError) and e.t is not None:
+            status_s.append(f"integration failed at t = {e.t!r} s: {e.reason}")
         else:
-            msg, tf = s
-            # a failure before the first step (no initial equilibrium...) is at the start time
-            status_s.append(f"failed at the start, t = {float(t[0])!r} s: {msg}" if math.isnan(tf)
-                            else f"integration failed at t = {tf!r} s: {msg}")
+            status_s.append(f"failed at the start, t = {float(t[0])!r} s: {e}")
     result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None)
     if on_failure == "raise" and not result.success:
         bad = [(i, s) for i, s in enumerate(status_s) if s != "success"]
         label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731
         lines = "; ".join(f"{label(i)}: {s}" for i, s in bad[:5])
         more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
-        err = SimulationError(f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}")
+        first = status[bad[0][0]]
+        err = SimulationError(
+            f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}",
+            index=None if single else bad[0][0],
+            t=first.t if first.t is not None else float(t[0]),
+            field=first.field,
+            value=first.value,
+            expected=first.expected,
+            reason=first.reason if first.reason is not None else str(first),
+        )
         err.result = result
-        raise err
+        raise err from first
     return result

@@ -8,6 +8,7 @@ use std::time::Duration;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use pyo3::sync::PyOnceLock;
 
 use thelen::batch::{self, Cancel, Column, ParamColumns, StateColumns};
@@ -177,12 +178,56 @@ fn empty1<'py>(py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>>
     Ok(f.bind(py).call1((n,))?.cast_into::<PyArray1<f64>>()?)
 }
 
-/// A core failure of a batch: the state's error as ValueError(message,
-/// index), or KeyboardInterrupt when it was cancelled.
-fn batch_error((i, e): (usize, ThelenError)) -> PyErr {
-    match e {
-        ThelenError::Interrupted => PyKeyboardInterrupt::new_err("interrupted"),
-        e => state_error(i, e),
+/// A core error as the exception of `thelen.errors` that it is, carrying
+/// the enum's fields as attributes (`field`, `value`, `expected`, `reason`,
+/// `t`) and `index` (the flat position of the state or muscle, None where
+/// there is none). The one place where the core's errors become Python's:
+/// `InvalidParam` is ParameterError, `InvalidInput` InputError,
+/// `NoEquilibrium` EquilibriumError, `Integration` SimulationError, and
+/// `Interrupted` KeyboardInterrupt. The message is the error's `Display`.
+fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &ThelenError) -> PyResult<Bound<'py, PyAny>> {
+    static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
+    if let ThelenError::Interrupted = e {
+        return Ok(PyKeyboardInterrupt::new_err("interrupted").into_value(py).into_bound(py).into_any());
+    }
+    let errors = ERRORS.get_or_try_init(py, || -> PyResult<Py<PyModule>> { Ok(py.import("thelen.errors")?.unbind()) })?.bind(py);
+    let kw = PyDict::new(py);
+    kw.set_item("index", index)?;
+    let class = match e {
+        ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected } => {
+            kw.set_item("field", *field)?;
+            kw.set_item("value", *value)?;
+            kw.set_item("expected", *expected)?;
+            if matches!(e, ThelenError::InvalidParam { .. }) { "ParameterError" } else { "InputError" }
+        }
+        ThelenError::NoEquilibrium { reason } => {
+            kw.set_item("reason", reason)?;
+            "EquilibriumError"
+        }
+        ThelenError::Integration { t, reason, cause } => {
+            kw.set_item("t", *t)?;
+            kw.set_item("reason", reason)?;
+            // the quantity that left its domain, where one did
+            if let Some(ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected }) =
+                cause.as_deref()
+            {
+                kw.set_item("field", *field)?;
+                kw.set_item("value", *value)?;
+                kw.set_item("expected", *expected)?;
+            }
+            "SimulationError"
+        }
+        ThelenError::Interrupted => unreachable!("handled above"),
+    };
+    errors.getattr(class)?.call((e.to_string(),), Some(&kw))
+}
+
+/// A core failure of a batch (the flat index of the state, its error) as
+/// the typed Python exception (see `error_object`).
+fn batch_error(py: Python<'_>, (i, e): (usize, ThelenError)) -> PyErr {
+    match error_object(py, Some(i), &e) {
+        Ok(obj) => PyErr::from_value(obj),
+        Err(err) => err,
     }
 }
 
@@ -192,11 +237,6 @@ const LONG_CALL: usize = 1 << 16;
 /// (long, serial) for `run`, for a batch of `n` states.
 fn size(n: usize) -> (bool, bool) {
     (n >= LONG_CALL, n <= batch::CHUNK)
-}
-
-/// A core error as a Python exception: ValueError(message, index).
-fn state_error(index: usize, e: ThelenError) -> PyErr {
-    PyValueError::new_err((e.to_string(), index))
 }
 
 /// The state columns of a call, each checked to fit `n`.
@@ -258,7 +298,7 @@ fn evaluate<'py>(
         {
             let mut v = out.readwrite();
             let mut rows = rows_of(&mut v, n);
-            run(py, threads, size(n), |c| batch::evaluate_many::<M>(&pc, &states, n, &mut rows, c))?.map_err(batch_error)?;
+            run(py, threads, size(n), |c| batch::evaluate_many::<M>(&pc, &states, n, &mut rows, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -291,7 +331,7 @@ fn derivatives<'py>(
                 (Some(a), Some(l)) => (a, l),
                 _ => (&mut [][..], &mut [][..]),
             };
-            run(py, threads, size(n), |c| batch::derivatives_many::<M>(&pc, &states, n, sa, sl, c))?.map_err(batch_error)?;
+            run(py, threads, size(n), |c| batch::derivatives_many::<M>(&pc, &states, n, sa, sl, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -545,7 +585,7 @@ fn simulate<'py>(
 ) -> PyResult<(
     Bound<'py, PyArray2<f64>>,
     Vec<[u64; 5]>,
-    Vec<Option<(String, f64)>>,
+    Vec<Option<Bound<'py, PyAny>>>,
 )> {
     let t = slice(&t_out, "t")?;
     let exc = signal_data(&excitation, "excitation")?;
@@ -599,14 +639,12 @@ fn simulate<'py>(
             .iter()
             .map(|(s, _)| [s.n_accepted, s.n_rejected, s.n_fev, s.n_events, s.n_segments])
             .collect();
+        // per muscle: None, or its error as the typed exception (index: the muscle)
         let status = results
             .into_iter()
-            .map(|(_, r)| match r {
-                Ok(()) => None,
-                Err(ThelenError::Integration { t, reason }) => Some((reason, t)),
-                Err(e) => Some((e.to_string(), f64::NAN)),
-            })
-            .collect();
+            .enumerate()
+            .map(|(i, (_, r))| r.err().map(|e| error_object(py, Some(i), &e)).transpose())
+            .collect::<PyResult<_>>()?;
         Ok((out, stats, status))
     })
 }
@@ -631,7 +669,7 @@ fn equilibrium<'py>(
         {
             let mut v = out.readwrite();
             let s = v.as_slice_mut().expect("fresh array");
-            run(py, threads, size(4 * n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(batch_error)?;
+            run(py, threads, size(4 * n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -661,7 +699,7 @@ fn equilibrium_opensim<'py>(
         let mut rows = rows_of(&mut v, n).into_iter();
         if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
             run(py, threads, size(4 * n), |c| batch::opensim_equilibrium_many(&pc, a, lmt, vmt, sf, ss, si, c))?
-                .map_err(batch_error)?;
+                .map_err(|e| batch_error(py, e))?;
         }
     }
     Ok(out)

@@ -327,7 +327,7 @@ pub fn simulate_some<M: Formulation>(
                     m.evaluate_integrated(a, lm, lmt, u, vmt, &mut vals[ns..])
                 };
                 if let Err(e) = r {
-                    failure = Some(ThelenError::Integration { t, reason: format!("the state left the model's domain: {e}") });
+                    failure = Some(ThelenError::Integration { t, reason: format!("the state left the model's domain: {e}"), cause: Some(Box::new(e)) });
                 }
             }
             let (a, lm) = if ended || failure.is_some() { (f64::NAN, f64::NAN) } else { (a, lm) };

@@ -20,8 +20,9 @@ pub enum ThelenError {
     },
     /// No isometric fiber length exists; `reason` says why.
     NoEquilibrium { reason: String },
-    /// The integrator could not continue; `reason` says why, at time `t`.
-    Integration { t: f64, reason: String },
+    /// The integrator could not continue; `reason` says why, at time `t`;
+    /// `cause`: the error of the state that left the model's domain, if one did.
+    Integration { t: f64, reason: String, cause: Option<Box<ThelenError>> },
     /// The caller asked the work to stop (`batch::Cancel`).
     Interrupted,
 }
@@ -46,7 +47,7 @@ impl fmt::Display for ThelenError {
             ThelenError::NoEquilibrium { reason } => {
                 write!(f, "no isometric fiber length: {reason}")
             }
-            ThelenError::Integration { t, reason } => {
+            ThelenError::Integration { t, reason, .. } => {
                 write!(f, "integration failed at t = {t:?}: {reason}")
             }
             ThelenError::Interrupted => write!(f, "interrupted"),

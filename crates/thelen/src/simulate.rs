@@ -831,26 +831,14 @@ fn finish_stats(sol: &mut Solution, solver: &Dopri5<2>) {
 }
 
 fn integration_error(e: Dopri5Error<ThelenError>) -> ThelenError {
-    match e {
-        Dopri5Error::StepSizeUnderflow { t, h } => ThelenError::Integration {
-            t,
-            reason: format!("step size underflow (h = {h:e} s)"),
-        },
-        Dopri5Error::TooManySteps { t, max_steps } => ThelenError::Integration {
-            t,
-            reason: format!("more than {max_steps} steps (raise max_steps or loosen rtol)"),
-        },
-        Dopri5Error::NonFiniteDerivative { t } => ThelenError::Integration {
-            t,
-            reason: "the state derivative is not finite".into(),
-        },
-        Dopri5Error::Domain { t, error } => ThelenError::Integration {
-            t,
-            reason: format!("the state left the valid domain: {error}"),
-        },
-        other => ThelenError::Integration {
-            t: f64::NAN,
-            reason: format!("{other:?}"),
-        },
-    }
+    let (t, reason, cause) = match e {
+        Dopri5Error::StepSizeUnderflow { t, h } => (t, format!("step size underflow (h = {h:e} s)"), None),
+        Dopri5Error::TooManySteps { t, max_steps } => {
+            (t, format!("more than {max_steps} steps (raise max_steps or loosen rtol)"), None)
+        }
+        Dopri5Error::NonFiniteDerivative { t } => (t, "the state derivative is not finite".into(), None),
+        Dopri5Error::Domain { t, error } => (t, format!("the state left the valid domain: {error}"), Some(Box::new(error))),
+        other => (f64::NAN, format!("{other:?}"), None),
+    };
+    ThelenError::Integration { t, reason, cause }
 }

@@ -1,0 +1,119 @@
+"""Typed errors: what went wrong arrives as attributes (field, index, value, t),
+the same for errors of the Rust core (mapped once, in the PyO3 glue) and of
+the Python checks; the messages and the builtin bases stay as they were."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import thelen
+from thelen.errors import EquilibriumError, InputError, ParameterError, SimulationError, ThelenError
+
+SOLEUS = thelen.MuscleParams(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,
+                             pennation_angle_at_optimal=0.4363)
+UNPENNATED = thelen.MuscleParams()  # too short a muscle-tendon unit has no equilibrium without pennation
+
+
+def test_a_bad_parameter_names_its_field_index_and_value():
+    with pytest.raises(ParameterError, match=r"MuscleParams.flen must be > 1, got 1.0 at index \(1,\)") as info:
+        thelen.MuscleParams(flen=np.array([1.8, 1.0, 2.0]))
+    e = info.value
+    assert isinstance(e, ValueError) and isinstance(e, InputError) and isinstance(e, ThelenError)
+    assert (e.field, e.index, e.value, e.t, e.expected) == ("flen", (1,), 1.0, None, "> 1")
+    with pytest.raises(ParameterError) as info:
+        thelen.MuscleParams4(minimum_activation=0.001)
+    assert (info.value.field, info.value.index, info.value.value) == ("minimum_activation", None, 0.001)
+    with pytest.raises(ParameterError) as info:
+        thelen.MuscleParams4(fv_linear_extrap_threshold=np.array([[0.95, 0.5]]))
+    assert (info.value.field, info.value.index, info.value.value) == ("fv_linear_extrap_threshold", (0, 1), 0.5)
+
+
+def test_a_state_out_of_domain_names_its_field_index_and_value():
+    a = np.array([[0.5, 0.2], [1.5, 0.3]])
+    with pytest.raises(InputError, match=r"activation must be in \[0, 1\], got 1.5 \(at index \(1, 0\)\)") as info:
+        thelen.evaluate(SOLEUS, a, 0.05, 0.3)
+    e = info.value
+    assert isinstance(e, ValueError)
+    assert (e.field, e.index, e.value, e.t, e.expected) == ("activation", (1, 0), 1.5, None, "in [0, 1]")
+    # a scalar call has no index
+    with pytest.raises(InputError) as info:
+        thelen.derivatives(SOLEUS, 0.5, 0.5, -0.05, 0.3)
+    assert (info.value.field, info.value.index, info.value.value) == ("fiber_length", None, -0.05)
+    # a domain error found while evaluating (the tendon would be negative)
+    with pytest.raises(InputError) as info:
+        thelen.evaluate(SOLEUS, 0.5, np.array([0.05, 0.05, 0.5]), 0.3)
+    assert (info.value.field, info.value.index, info.value.value) == ("mtu_length", (2,), 0.3)
+
+
+def test_an_equilibrium_failure_says_where_and_why():
+    with pytest.raises(EquilibriumError, match=r"no isometric fiber length.*too short.*\(at index \(1,\)\)") as info:
+        thelen.equilibrium_fiber_length(UNPENNATED, 0.5, np.array([0.3, 0.01]))
+    e = info.value
+    assert isinstance(e, ValueError) and isinstance(e, ThelenError)
+    assert e.index == (1,) and e.t is None and e.field is None and "too short" in e.reason
+    # an input out of domain of the equilibrium is an InputError, not an EquilibriumError
+    with pytest.raises(InputError) as info:
+        thelen.equilibrium_fiber_length(SOLEUS, np.array([0.5, 2.0]), 0.3)
+    assert (info.value.field, info.value.index, info.value.value) == ("activation", (1,), 2.0)
+
+
+def test_opensim_equilibrium_failure_is_typed():
+    p4 = thelen.MuscleParams4(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,
+                              pennation_angle_at_optimal=0.4363)
+    with pytest.raises(InputError) as info:
+        thelen.equilibrium_fiber_length(p4, 0.5, np.array([0.3, -1.0]), method="opensim")
+    assert (info.value.field, info.value.index, info.value.value) == ("mtu_length", (1,), -1.0)
+
+
+def test_a_simulation_failure_carries_its_time_and_muscle():
+    t = np.linspace(0, 0.01, 6)
+    lmt = thelen.Signal.linear([0, 0.01], [0.30, 0.05])  # shorter than the fiber can follow
+    with pytest.raises(SimulationError, match="the muscle: integration failed at t =") as info:
+        thelen.simulate(UNPENNATED, t, 0.5, lmt)
+    e = info.value
+    assert isinstance(e, RuntimeError) and isinstance(e, ThelenError)
+    assert e.index is None  # one muscle
+    assert 0.0 < e.t < 0.01 and f"t = {e.t!r} s" in str(e)
+    assert e.field == "mtu_length" and e.value is not None and e.value < 0.3
+    assert isinstance(e.__cause__, SimulationError) and e.__cause__.t == e.t
+    assert e.result is not None and not e.result.success
+    # in a set, index is the first failed muscle
+    lmts = thelen.Signal.linear([0, 0.01], [[0.30, 0.30], [0.30, 0.05]])
+    with pytest.raises(SimulationError, match="1 of 2 muscle") as info:
+        thelen.simulate(UNPENNATED.stack([UNPENNATED, UNPENNATED]), t, 0.5, lmts, names=["ok", "short"])
+    assert info.value.index == 1 and info.value.t == e.t and info.value.field == "mtu_length"
+
+
+def test_too_many_steps_is_a_simulation_error_with_t():
+    u = thelen.Signal.steps([0, 0.1, 0.2, 0.3], [0.05, 1.0, 0.05, 0.05])
+    with pytest.raises(SimulationError, match="more than 5 steps") as info:
+        thelen.simulate(SOLEUS, np.linspace(0, 0.3, 4), u, 0.3, max_steps=5)
+    e = info.value
+    assert e.t is not None and 0.0 <= e.t < 0.3 and e.field is None and "more than 5 steps" in e.reason
+
+
+def test_a_failure_at_the_start_is_at_the_start_time():
+    # no equilibrium for the initial fiber: the failure is at t[0]
+    with pytest.raises(SimulationError, match="failed at the start, t = 0.0 s: no isometric fiber length") as info:
+        thelen.simulate(UNPENNATED, np.linspace(0, 0.1, 3), 0.5, 0.01)
+    e = info.value
+    assert e.t == 0.0 and isinstance(e.__cause__, EquilibriumError)
+
+
+def test_errors_pickle_with_their_attributes():
+    with pytest.raises(InputError) as info:
+        thelen.evaluate(SOLEUS, np.array([0.5, 1.5]), 0.05, 0.3)
+    e = pickle.loads(pickle.dumps(info.value))
+    assert type(e) is InputError and str(e) == str(info.value)
+    assert (e.field, e.index, e.value, e.t) == ("activation", (1,), 1.5, None)
+
+
+def test_the_cli_names_the_muscle_from_the_index(tmp_path):
+    from thelen.cli import _name_index
+
+    e = EquilibriumError("no isometric fiber length: too short (at index (1,))", index=(1,))
+    assert _name_index(e, ["a", "b"]) == "muscle 'b': no isometric fiber length: too short (at index (1,))"
+    assert _name_index(EquilibriumError("x"), ["a"]) == "x"
