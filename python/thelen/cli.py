@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__
 from .errors import FileFormatError, ThelenError, UnknownMuscleError
-from .params import MuscleParams
+from .params import FIELD_INFO, FIELD_INFO_OPENSIM4, MuscleParams
 from .signal import Signal
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
@@ -489,26 +489,11 @@ def demo(output: str | None, plot_path: str | None, rtol: float) -> None:
 
 
 # -- info ------------------------------------------------------------------------------------------
+#: Each parameter's symbol and the unit it is shown in (the core's table; angles in degrees).
 _SHORT = {
-    "max_isometric_force": ("F0", "N"),
-    "optimal_fiber_length": ("l0", "m"),
-    "tendon_slack_length": ("lTs", "m"),
-    "pennation_angle_at_optimal": ("alpha0", "deg"),
-    "activation_time_constant": ("tau_act", "s"),
-    "deactivation_time_constant": ("tau_deact", "s"),
-    "vmax": ("Vmax", "l0/s"),
-    "vmax0": ("Vmax0", "l0/s"),
-    "fmax_tendon_strain": ("eps0T", ""),
-    "fmax_muscle_strain": ("eps0M", ""),
-    "kshape_active": ("gamma", ""),
-    "kshape_passive": ("kPE", ""),
-    "damping": ("damping", ""),
-    "af": ("Af", ""),
-    "flen": ("Flen", ""),
-    "max_contraction_velocity": ("vmax", "l0/s"),
-    "minimum_activation": ("a_min", ""),
-    "fv_linear_extrap_threshold": ("fv_thresh", ""),
-    "maximum_pennation_angle": ("phi_max", "deg"),
+    name: (f.symbol, "deg" if f.unit == "rad" else f.unit)
+    for table in (FIELD_INFO, FIELD_INFO_OPENSIM4)
+    for name, f in table.items()
 }
 
 

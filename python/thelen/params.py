@@ -27,91 +27,96 @@ muscles, and broadcasts against state arrays with NumPy's rules.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, NamedTuple
 
 import numpy as np
 
+from . import _core
 from ._numeric import real_array
+from .errors import ParameterError
 
-__all__ = ["BaseParams", "MuscleParams", "MuscleParams4", "FIELDS", "DEFAULTS", "FIELDS_OPENSIM4", "DEFAULTS_OPENSIM4", "FORMULATIONS", "params_class"]
+__all__ = [
+    "BaseParams",
+    "MuscleParams",
+    "MuscleParams4",
+    "FIELDS",
+    "DEFAULTS",
+    "FIELDS_OPENSIM4",
+    "DEFAULTS_OPENSIM4",
+    "FIELD_INFO",
+    "FIELD_INFO_OPENSIM4",
+    "FieldInfo",
+    "FORMULATIONS",
+    "params_class",
+]
 
-#: Field order, shared with the Rust core (``crates/thelen/src/params.rs``).
-FIELDS: tuple[str, ...] = (
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "activation_time_constant",
-    "deactivation_time_constant",
-    "vmax",
-    "vmax0",
-    "fmax_tendon_strain",
-    "fmax_muscle_strain",
-    "kshape_active",
-    "kshape_passive",
-    "damping",
-    "af",
-    "flen",
-)
+class FieldInfo(NamedTuple):
+    """One parameter of a formulation, as the core's table has it
+    (``crates/thelen/src/params.rs``, ``crates/thelen/src/opensim4/params.rs``).
 
-#: Default value of each field (see the module docstring).
-DEFAULTS: dict[str, float] = {
-    "max_isometric_force": 1000.0,  # N (OpenSim constructor)
-    "optimal_fiber_length": 0.1,  # m (OpenSim constructor)
-    "tendon_slack_length": 0.2,  # m (OpenSim constructor)
-    "pennation_angle_at_optimal": 0.0,  # rad (OpenSim constructor)
-    "activation_time_constant": 0.01,  # s, tau_act = 10 ms
-    "deactivation_time_constant": 0.04,  # s, tau_deact = 40 ms
-    "vmax": 10.0,  # optimal fiber lengths/s at full activation, 5 + 5a
-    "vmax0": 5.0,  # optimal fiber lengths/s at zero activation
-    "fmax_tendon_strain": 0.033,  # eps_0^T
-    "fmax_muscle_strain": 0.6,  # eps_0^M
-    "kshape_active": 0.5,  # gamma
-    "kshape_passive": 4.0,  # k^PE
-    "damping": 0.05,  # xi
-    "af": 0.3,  # A_f
-    "flen": 1.8,  # F_len^M
-}
+    The valid values are finite and from ``lo`` to ``hi`` (each end open or
+    closed); ``expected`` says so in words (it completes "must be ...").
+    """
 
-# (predicate, description) per field; the description completes "must be ...".
-_LOG_MAX = math.log(np.finfo(np.float64).max)  # 709.78...: exp() of more is infinite
-_POSITIVE = (lambda v: v > 0, "> 0")
-_RULES: dict[str, tuple[Any, str]] = {
-    "max_isometric_force": _POSITIVE,
-    "optimal_fiber_length": _POSITIVE,
-    "tendon_slack_length": _POSITIVE,
-    "pennation_angle_at_optimal": (
-        lambda v: (v >= 0) & (v < math.pi / 2),
-        "in [0, pi/2) rad",
-    ),
-    "activation_time_constant": _POSITIVE,
-    "deactivation_time_constant": _POSITIVE,
-    "vmax": _POSITIVE,
-    "vmax0": _POSITIVE,
-    "fmax_tendon_strain": _POSITIVE,
-    "fmax_muscle_strain": _POSITIVE,
-    "kshape_active": _POSITIVE,
-    "kshape_passive": (lambda v: (v > 0) & (v <= _LOG_MAX), f"in (0, {_LOG_MAX!r}] (exp(kshape_passive) must be finite)"),
-    "damping": (lambda v: v >= 0, ">= 0"),
-    "af": _POSITIVE,
-    "flen": (lambda v: v > 1, "> 1"),
-}
+    name: str
+    symbol: str
+    unit: str
+    description: str
+    default: float
+    lo: float
+    lo_open: bool
+    hi: float
+    hi_open: bool
+    expected: str
+
+    def contains(self, v: Any) -> Any:
+        """Whether ``v`` (a number or array) is in the range (elementwise; NaN never is)."""
+        above = (v > self.lo) if self.lo_open else (v >= self.lo)
+        below = (v < self.hi) if self.hi_open else (v <= self.hi)
+        return above & below
+
+
+def _table(rows: Iterable[tuple]) -> dict[str, FieldInfo]:
+    return {r[0]: FieldInfo(*r[:5], *r[5]) for r in rows}
+
+
+#: The parameters of ``"opensim2"``, in the core's order: the one table, from the Rust core.
+FIELD_INFO: dict[str, FieldInfo] = _table(_core.PARAMS)
+#: The parameters of ``"opensim4"``, in the core's order.
+FIELD_INFO_OPENSIM4: dict[str, FieldInfo] = _table(_core.PARAMS_OPENSIM4)
+
+#: Field order, the core's (``crates/thelen/src/params.rs``).
+FIELDS: tuple[str, ...] = tuple(FIELD_INFO)
+
+#: Default value of each field (see the module docstring and ``FIELD_INFO``).
+DEFAULTS: dict[str, float] = {k: f.default for k, f in FIELD_INFO.items()}
+
+
+def _rules(info: dict[str, FieldInfo]) -> dict[str, tuple[Any, str]]:
+    """(predicate, description) per field; the description completes "must be ..."."""
+    return {k: (f.contains, f.expected) for k, f in info.items()}
+
+
+_RULES: dict[str, tuple[Any, str]] = _rules(FIELD_INFO)
+
+
+def _field_error(cls: type, name: str, arr: np.ndarray, bad: np.ndarray, expected: str) -> ParameterError:
+    """The ParameterError of the first ``bad`` value of field ``name``."""
+    index = tuple(int(i) for i in np.argwhere(bad)[0]) if arr.ndim else None
+    value = float(arr[index] if index is not None else arr)
+    where = "" if index is None else f" at index {index}"
+    return ParameterError(f"{cls.__name__}.{name} must be {expected}, got {value!r}{where}", field=name, index=index, value=value, expected=expected)
 
 
 def _check_field(cls: type, name: str, value: Any) -> np.ndarray:
     arr = real_array(f"{cls.__name__}.{name}", value, "a real, finite number or array")  # no complex, masked, None, str
     bad = ~np.isfinite(arr)
     if bad.any():
-        first = arr[bad].flat[0] if arr.ndim else arr
-        where = "" if arr.ndim == 0 else f" at index {tuple(int(i) for i in np.argwhere(bad)[0])}"
-        raise ValueError(f"{cls.__name__}.{name} must be finite, got {float(first)!r}{where}")
+        raise _field_error(cls, name, arr, bad, "finite")
     ok, what = cls._RULES[name]
     good = np.asarray(ok(arr))
     if not good.all():
-        idx = np.argwhere(~good)[0] if arr.ndim else ()
-        first = arr[tuple(idx)] if arr.ndim else arr
-        where = "" if arr.ndim == 0 else f" at index {tuple(int(i) for i in idx)}"
-        raise ValueError(f"{cls.__name__}.{name} must be {what}, got {float(first)!r}{where}")
+        raise _field_error(cls, name, arr, ~good, what)
     arr = arr.copy()
     arr.flags.writeable = False
     return arr
@@ -310,59 +315,16 @@ class MuscleParams(BaseParams):
         self._init(locals())
 
 
-#: Field order of ``"opensim4"``, shared with the Rust core (``crates/thelen/src/opensim4/params.rs``).
-FIELDS_OPENSIM4: tuple[str, ...] = (
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "activation_time_constant",
-    "deactivation_time_constant",
-    "max_contraction_velocity",
-    "minimum_activation",
-    "fmax_tendon_strain",
-    "fmax_muscle_strain",
-    "kshape_active",
-    "kshape_passive",
-    "af",
-    "flen",
-    "fv_linear_extrap_threshold",
-    "maximum_pennation_angle",
-)
+#: Field order of ``"opensim4"``, the core's (``crates/thelen/src/opensim4/params.rs``).
+FIELDS_OPENSIM4: tuple[str, ...] = tuple(FIELD_INFO_OPENSIM4)
 
 #: OpenSim 4.6's defaults of ``Thelen2003Muscle`` (docs/opensim4.md §1).
-DEFAULTS_OPENSIM4: dict[str, float] = {
-    "max_isometric_force": 1000.0,  # N
-    "optimal_fiber_length": 0.1,  # m
-    "tendon_slack_length": 0.2,  # m
-    "pennation_angle_at_optimal": 0.0,  # rad
-    "activation_time_constant": 0.015,  # s
-    "deactivation_time_constant": 0.05,  # s
-    "max_contraction_velocity": 10.0,  # optimal fiber lengths/s
-    "minimum_activation": 0.01,  # the activation is clamped to [this, 1]
-    "fmax_tendon_strain": 0.04,
-    "fmax_muscle_strain": 0.6,
-    "kshape_active": 0.45,
-    "kshape_passive": 5.0,
-    "af": 0.25,
-    "flen": 1.4,
-    "fv_linear_extrap_threshold": 0.95,
-    "maximum_pennation_angle": math.acos(0.1),  # rad (84.26 degrees)
-}
+DEFAULTS_OPENSIM4: dict[str, float] = {k: f.default for k, f in FIELD_INFO_OPENSIM4.items()}
 
 #: SimTK's SignificantReal (eps^(7/8)): OpenSim's "not zero".
-SIGNIFICANT_REAL = 2.0097183471152322e-14
+SIGNIFICANT_REAL: float = _core.SIGNIFICANT_REAL
 
-_RULES_OPENSIM4: dict[str, tuple[Any, str]] = {
-    **{k: _POSITIVE for k in FIELDS_OPENSIM4},
-    "pennation_angle_at_optimal": _RULES["pennation_angle_at_optimal"],
-    "activation_time_constant": (lambda v: v >= SIGNIFICANT_REAL, ">= SignificantReal (2.0e-14 s)"),
-    "deactivation_time_constant": (lambda v: v >= SIGNIFICANT_REAL, ">= SignificantReal (2.0e-14 s)"),
-    "minimum_activation": (lambda v: (v >= 0.01) & (v < 1), "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)"),
-    "flen": (lambda v: v > 1, "> 1"),
-    "maximum_pennation_angle": (lambda v: (v >= 0) & (v <= math.pi / 2), "in [0, pi/2] rad"),
-    "kshape_passive": _RULES["kshape_passive"],
-}
+_RULES_OPENSIM4: dict[str, tuple[Any, str]] = _rules(FIELD_INFO_OPENSIM4)
 
 
 class MuscleParams4(BaseParams):
@@ -417,9 +379,13 @@ class MuscleParams4(BaseParams):
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
             where = f" at index {idx}" if idx else ""
-            raise ValueError(
+            raise ParameterError(
                 f"{cls.__name__}.fv_linear_extrap_threshold must be > 1/flen, got {float(theta[idx])!r} "
-                f"(flen = {float(flen[idx])!r}){where}"
+                f"(flen = {float(flen[idx])!r}){where}",
+                field="fv_linear_extrap_threshold",
+                index=idx if bad.ndim else None,
+                value=float(theta[idx]),
+                expected="> 1/flen",
             )
 
 

@@ -463,12 +463,30 @@ fn force_velocity_inverse<'py>(
     )
 }
 
+/// One row of a parameter table for Python: (name, symbol, unit,
+/// description, default, (lo, lo_open, hi, hi_open, expected)).
+type ParamRow = (&'static str, &'static str, &'static str, &'static str, f64, (f64, bool, f64, bool, &'static str));
+
+fn param_table(table: &[thelen::params::Field]) -> Vec<ParamRow> {
+    table
+        .iter()
+        .map(|f| {
+            let r = &f.range;
+            (f.name, f.symbol, f.unit, f.description, f.default, (r.lo, r.lo_open, r.hi, r.hi_open, r.expected))
+        })
+        .collect()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUTS", thelen::OUTPUTS.to_vec())?;
     m.add("FIELDS", thelen::params::FIELDS.to_vec())?;
     m.add("OUTPUTS_OPENSIM4", thelen::opensim4::OUTPUTS.to_vec())?;
     m.add("FIELDS_OPENSIM4", thelen::opensim4::FIELDS.to_vec())?;
+    m.add("PARAMS", param_table(&thelen::params::TABLE))?;
+    m.add("PARAMS_OPENSIM4", param_table(&thelen::opensim4::params::TABLE))?;
+    m.add("SIGNIFICANT_REAL", thelen::opensim4::params::SIGNIFICANT_REAL)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;

@@ -8,7 +8,7 @@
 
 use crate::error::ThelenError;
 
-/// One muscle's parameters. Field order is shared with `python/thelen/params.py`.
+/// One muscle's parameters, in the order of [`TABLE`] (which `python/thelen/params.py` takes through `thelen._core`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MuscleParams {
     /// F_0^M, N.
@@ -43,44 +43,134 @@ pub struct MuscleParams {
     pub flen: f64,
 }
 
-/// The field names, in order.
-pub const FIELDS: [&str; 15] = [
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "activation_time_constant",
-    "deactivation_time_constant",
-    "vmax",
-    "vmax0",
-    "fmax_tendon_strain",
-    "fmax_muscle_strain",
-    "kshape_active",
-    "kshape_passive",
-    "damping",
-    "af",
-    "flen",
+/// What a parameter's value must be: in the interval from `lo` to `hi`,
+/// each end open or closed (infinite ends are open), `expected` in words
+/// (completing "must be ...": the messages of both the core and Python).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    pub lo: f64,
+    pub lo_open: bool,
+    pub hi: f64,
+    pub hi_open: bool,
+    pub expected: &'static str,
+}
+
+impl Range {
+    /// `> 0`.
+    pub const POSITIVE: Range = Range { lo: 0.0, lo_open: true, hi: f64::INFINITY, hi_open: true, expected: "> 0" };
+
+    /// Whether `x` is inside (NaN never is).
+    #[inline]
+    pub fn contains(&self, x: f64) -> bool {
+        (if self.lo_open { x > self.lo } else { x >= self.lo }) && (if self.hi_open { x < self.hi } else { x <= self.hi })
+    }
+}
+
+/// One parameter of a formulation: the one table of its name, symbol,
+/// unit, description, default and valid range, which the Python package
+/// takes through `thelen._core` (`PARAMS`, `PARAMS_OPENSIM4`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Field {
+    /// The snake_case of the OpenSim property name.
+    pub name: &'static str,
+    /// A short symbol for tables (`F0`, `l0`, `alpha0`, ...).
+    pub symbol: &'static str,
+    /// The unit ("" for a ratio or a shape factor; `l0/s`: optimal fiber lengths per second).
+    pub unit: &'static str,
+    /// What it is, in a phrase.
+    pub description: &'static str,
+    /// The default value.
+    pub default: f64,
+    /// The valid values (every value must also be finite).
+    pub range: Range,
+}
+
+impl Field {
+    /// Check a value of this field: finite, and in its range.
+    #[inline]
+    pub fn check(&self, x: f64) -> Result<(), ThelenError> {
+        let expected = if !x.is_finite() {
+            "finite"
+        } else if !self.range.contains(x) {
+            self.range.expected
+        } else {
+            return Ok(());
+        };
+        Err(ThelenError::InvalidParam { field: self.name, value: x, expected })
+    }
+}
+
+/// ln(f64::MAX) = 709.78...: `exp` of more is infinite (tested to equal `f64::MAX.ln()`).
+pub const LOG_MAX: f64 = 709.782712893384;
+
+/// The names of a table, in order.
+pub const fn names<const N: usize>(table: &[Field; N]) -> [&'static str; N] {
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = table[i].name;
+        i += 1;
+    }
+    out
+}
+
+/// The defaults of a table, in order.
+pub const fn defaults<const N: usize>(table: &[Field; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = table[i].default;
+        i += 1;
+    }
+    out
+}
+
+const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
+    Field { name, symbol, unit, description, default, range }
+}
+
+/// `[0, pi/2)` rad: the pennation angle at the optimal fiber length.
+pub const PENNATION_RANGE: Range =
+    Range { lo: 0.0, lo_open: false, hi: std::f64::consts::FRAC_PI_2, hi_open: true, expected: "in [0, pi/2) rad" };
+/// `(0, ln(f64::MAX)]`: the passive shape factor, whose `exp` must be finite.
+pub const KSHAPE_PASSIVE_RANGE: Range =
+    Range { lo: 0.0, lo_open: true, hi: LOG_MAX, hi_open: false, expected: "in (0, 709.78] (exp(kshape_passive) must be finite)" };
+/// `> 1`: F_len, the maximum normalized force when lengthening.
+pub const FLEN_RANGE: Range = Range { lo: 1.0, lo_open: true, hi: f64::INFINITY, hi_open: true, expected: "> 1" };
+
+/// The parameters of the `"opensim2"` formulation, in the order of the
+/// struct's fields (and of every array of them). Defaults: the opensim2
+/// constants of docs/model.md §1 and, for the four per-muscle parameters,
+/// the OpenSim class constructor's values.
+pub const TABLE: [Field; 15] = [
+    field("max_isometric_force", "F0", "N", "F_0^M, the maximum isometric force (OpenSim constructor default)", 1000.0, Range::POSITIVE),
+    field("optimal_fiber_length", "l0", "m", "l_0^M, the optimal fiber length (OpenSim constructor default)", 0.1, Range::POSITIVE),
+    field("tendon_slack_length", "lTs", "m", "l_s^T, the tendon slack length (OpenSim constructor default)", 0.2, Range::POSITIVE),
+    field("pennation_angle_at_optimal", "alpha0", "rad", "alpha_0, the pennation angle at the optimal fiber length (OpenSim constructor default)", 0.0, PENNATION_RANGE),
+    field("activation_time_constant", "tau_act", "s", "tau_act, the activation time constant", 0.01, Range::POSITIVE),
+    field("deactivation_time_constant", "tau_deact", "s", "tau_deact, the deactivation time constant", 0.04, Range::POSITIVE),
+    field("vmax", "Vmax", "l0/s", "the maximum contraction velocity at full activation (Vmax = Vmax0 + a (Vmax - Vmax0))", 10.0, Range::POSITIVE),
+    field("vmax0", "Vmax0", "l0/s", "the maximum contraction velocity at zero activation", 5.0, Range::POSITIVE),
+    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.033, Range::POSITIVE),
+    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE),
+    field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.5, Range::POSITIVE),
+    field("kshape_passive", "kPE", "", "k^PE, the exponential shape factor of the passive force-length", 4.0, KSHAPE_PASSIVE_RANGE),
+    field("damping", "damping", "", "xi, the passive damping of the inverse force-velocity", 0.05,
+        Range { lo: 0.0, lo_open: false, hi: f64::INFINITY, hi_open: true, expected: ">= 0" }),
+    field("af", "Af", "", "A_f, the force-velocity shape factor", 0.3, Range::POSITIVE),
+    field("flen", "Flen", "", "F_len^M, the maximum normalized force when lengthening", 1.8, FLEN_RANGE),
 ];
 
+/// The field names, in order.
+pub const FIELDS: [&str; 15] = names(&TABLE);
+
+/// The defaults, in `FIELDS` order.
+pub const DEFAULTS: [f64; 15] = defaults(&TABLE);
+
 impl Default for MuscleParams {
+    /// The defaults of [`TABLE`].
     fn default() -> Self {
-        MuscleParams {
-            max_isometric_force: 1000.0,
-            optimal_fiber_length: 0.1,
-            tendon_slack_length: 0.2,
-            pennation_angle_at_optimal: 0.0,
-            activation_time_constant: 0.01,
-            deactivation_time_constant: 0.04,
-            vmax: 10.0,
-            vmax0: 5.0,
-            fmax_tendon_strain: 0.033,
-            fmax_muscle_strain: 0.6,
-            kshape_active: 0.5,
-            kshape_passive: 4.0,
-            damping: 0.05,
-            af: 0.3,
-            flen: 1.8,
-        }
+        MuscleParams::from_array(&DEFAULTS)
     }
 }
 
@@ -127,33 +217,10 @@ impl MuscleParams {
         }
     }
 
-    /// Check every field: finite, and within the range the model needs.
+    /// Check every field: finite, and within its range ([`TABLE`]).
     pub fn validate(&self) -> Result<(), ThelenError> {
-        let v = self.to_array();
-        for (i, (&name, &x)) in FIELDS.iter().zip(v.iter()).enumerate() {
-            let (ok, expected) = match i {
-                3 => (
-                    (0.0..std::f64::consts::FRAC_PI_2).contains(&x),
-                    "in [0, pi/2) rad",
-                ),
-                12 => (x >= 0.0, ">= 0"),
-                14 => (x > 1.0, "> 1"),
-                _ => (x > 0.0, "> 0"),
-            };
-            if !x.is_finite() {
-                return Err(ThelenError::InvalidParam {
-                    field: name,
-                    value: x,
-                    expected: "finite",
-                });
-            }
-            if !ok {
-                return Err(ThelenError::InvalidParam {
-                    field: name,
-                    value: x,
-                    expected,
-                });
-            }
+        for (f, &x) in TABLE.iter().zip(self.to_array().iter()) {
+            f.check(x)?;
         }
         Ok(())
     }
@@ -162,5 +229,32 @@ impl MuscleParams {
     #[inline]
     pub fn muscle_width(&self) -> f64 {
         self.optimal_fiber_length * self.pennation_angle_at_optimal.sin()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_max_is_the_log_of_the_largest_double() {
+        assert_eq!(LOG_MAX, f64::MAX.ln());
+        assert!(LOG_MAX.exp().is_finite() && (LOG_MAX + 1e-12).exp().is_infinite());
+    }
+
+    #[test]
+    fn the_table_is_the_struct() {
+        let p = MuscleParams::default();
+        assert_eq!(p.to_array(), DEFAULTS);
+        assert_eq!(MuscleParams::from_array(&p.to_array()), p);
+        assert!(p.validate().is_ok());
+        assert_eq!(FIELDS[11], "kshape_passive");
+        let bad = MuscleParams { flen: 1.0, ..p };
+        assert_eq!(bad.validate(), Err(ThelenError::InvalidParam { field: "flen", value: 1.0, expected: "> 1" }));
+        let bad = MuscleParams { kshape_passive: 710.0, ..p };
+        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "kshape_passive", .. })));
+        let bad = MuscleParams { damping: f64::NAN, ..p };
+        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "damping", expected: "finite", .. })));
+        assert!(MuscleParams { damping: 0.0, ..p }.validate().is_ok());
     }
 }

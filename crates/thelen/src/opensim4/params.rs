@@ -4,8 +4,9 @@
 //! `Af` is `af`. Defaults are OpenSim 4.6's.
 
 use crate::error::ThelenError;
+use crate::params::{defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_RANGE, PENNATION_RANGE};
 
-/// One muscle's parameters. Field order is shared with `python/thelen/params.py`.
+/// One muscle's parameters, in the order of [`TABLE`] (which `python/thelen/params.py` takes through `thelen._core`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MuscleParams {
     /// F_max, N.
@@ -42,50 +43,56 @@ pub struct MuscleParams {
     pub maximum_pennation_angle: f64,
 }
 
-/// The field names, in order.
-pub const FIELDS: [&str; 16] = [
-    "max_isometric_force",
-    "optimal_fiber_length",
-    "tendon_slack_length",
-    "pennation_angle_at_optimal",
-    "activation_time_constant",
-    "deactivation_time_constant",
-    "max_contraction_velocity",
-    "minimum_activation",
-    "fmax_tendon_strain",
-    "fmax_muscle_strain",
-    "kshape_active",
-    "kshape_passive",
-    "af",
-    "flen",
-    "fv_linear_extrap_threshold",
-    "maximum_pennation_angle",
-];
-
 /// SimTK's SignificantReal (eps^(7/8)), OpenSim's "not zero" threshold.
 pub const SIGNIFICANT_REAL: f64 = 2.0097183471152322e-14;
 
+/// acos(0.1), rad (84.26 degrees): OpenSim 4.6's default maximum pennation
+/// angle (tested to equal `0.1f64.acos()`).
+pub const ACOS_0_1: f64 = 1.4706289056333368;
+
+const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
+    Field { name, symbol, unit, description, default, range }
+}
+
+const TIME_CONSTANT_RANGE: Range =
+    Range { lo: SIGNIFICANT_REAL, lo_open: false, hi: f64::INFINITY, hi_open: true, expected: ">= SignificantReal (2.0e-14 s)" };
+
+/// The parameters of the `"opensim4"` formulation, in the order of the
+/// struct's fields: OpenSim 4.6's defaults and the rules it enforces when
+/// it finalizes a model (`docs/opensim4.md` §1), plus `minimum_activation
+/// < 1`; `fv_linear_extrap_threshold` must also be > 1/flen (checked by
+/// [`MuscleParams::validate`]).
+pub const TABLE: [Field; 16] = [
+    field("max_isometric_force", "F0", "N", "F_max, the maximum isometric force", 1000.0, Range::POSITIVE),
+    field("optimal_fiber_length", "l0", "m", "l_o, the optimal fiber length", 0.1, Range::POSITIVE),
+    field("tendon_slack_length", "lTs", "m", "l_s, the tendon slack length", 0.2, Range::POSITIVE),
+    field("pennation_angle_at_optimal", "alpha0", "rad", "alpha_o, the pennation angle at the optimal fiber length", 0.0, PENNATION_RANGE),
+    field("activation_time_constant", "tau_act", "s", "tau_a, the activation time constant", 0.015, TIME_CONSTANT_RANGE),
+    field("deactivation_time_constant", "tau_deact", "s", "tau_d, the deactivation time constant", 0.05, TIME_CONSTANT_RANGE),
+    field("max_contraction_velocity", "vmax", "l0/s", "v_max, the maximum contraction velocity", 10.0, Range::POSITIVE),
+    field("minimum_activation", "a_min", "", "a_min: the activation is clamped to [a_min, 1] inside the model", 0.01,
+        Range { lo: 0.01, lo_open: false, hi: 1.0, hi_open: true, expected: "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)" }),
+    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.04, Range::POSITIVE),
+    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE),
+    field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.45, Range::POSITIVE),
+    field("kshape_passive", "kPE", "", "k_PE, the exponential shape factor of the passive force-length", 5.0, KSHAPE_PASSIVE_RANGE),
+    field("af", "Af", "", "A_f, the force-velocity shape factor", 0.25, Range::POSITIVE),
+    field("flen", "Flen", "", "F_len, the maximum normalized force when lengthening", 1.4, FLEN_RANGE),
+    field("fv_linear_extrap_threshold", "fv_thresh", "", "theta: the force-velocity inverse is linear above theta F_len a f_AL (> 1/flen)", 0.95, Range::POSITIVE),
+    field("maximum_pennation_angle", "phi_max", "rad", "phi_max, the largest pennation angle", ACOS_0_1,
+        Range { lo: 0.0, lo_open: false, hi: std::f64::consts::FRAC_PI_2, hi_open: false, expected: "in [0, pi/2] rad" }),
+];
+
+/// The field names, in order.
+pub const FIELDS: [&str; 16] = names(&TABLE);
+
+/// The defaults, in `FIELDS` order.
+pub const DEFAULTS: [f64; 16] = defaults(&TABLE);
+
 impl Default for MuscleParams {
-    /// OpenSim 4.6's defaults (`docs/opensim4.md` §1).
+    /// OpenSim 4.6's defaults (`docs/opensim4.md` §1), from [`TABLE`].
     fn default() -> Self {
-        MuscleParams {
-            max_isometric_force: 1000.0,
-            optimal_fiber_length: 0.1,
-            tendon_slack_length: 0.2,
-            pennation_angle_at_optimal: 0.0,
-            activation_time_constant: 0.015,
-            deactivation_time_constant: 0.05,
-            max_contraction_velocity: 10.0,
-            minimum_activation: 0.01,
-            fmax_tendon_strain: 0.04,
-            fmax_muscle_strain: 0.6,
-            kshape_active: 0.45,
-            kshape_passive: 5.0,
-            af: 0.25,
-            flen: 1.4,
-            fv_linear_extrap_threshold: 0.95,
-            maximum_pennation_angle: 0.1f64.acos(),
-        }
+        MuscleParams::from_array(&DEFAULTS)
     }
 }
 
@@ -135,44 +142,16 @@ impl MuscleParams {
     }
 
     /// Check every field: finite, and within OpenSim 4.6's rules (it
-    /// throws for anything else when a model is finalized, §1).
+    /// throws for anything else when a model is finalized, §1): its range
+    /// in [`TABLE`], and `fv_linear_extrap_threshold > 1/flen`.
     pub fn validate(&self) -> Result<(), ThelenError> {
-        let v = self.to_array();
-        for (i, (&name, &x)) in FIELDS.iter().zip(v.iter()).enumerate() {
-            if !x.is_finite() {
+        for (i, (f, &x)) in TABLE.iter().zip(self.to_array().iter()).enumerate() {
+            f.check(x)?;
+            if i == 14 && !(x > 1.0 / self.flen) {
                 return Err(ThelenError::InvalidParam {
-                    field: name,
+                    field: f.name,
                     value: x,
-                    expected: "finite",
-                });
-            }
-            let (ok, expected) = match i {
-                3 => (
-                    (0.0..std::f64::consts::FRAC_PI_2).contains(&x),
-                    "in [0, pi/2) rad",
-                ),
-                4 | 5 => (x >= SIGNIFICANT_REAL, ">= SignificantReal (2.0e-14 s)"),
-                7 => (
-                    x >= 0.01 && x < 1.0,
-                    "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)",
-                ),
-                13 => (x > 1.0, "> 1"),
-                14 => (
-                    x > 1.0 / self.flen,
-                    "> 1/flen (the extrapolation starts above the isometric force)",
-                ),
-                11 => (x > 0.0 && x <= f64::MAX.ln(), "in (0, 709.78] (exp(kshape_passive) must be finite)"),
-                15 => (
-                    (0.0..=std::f64::consts::FRAC_PI_2).contains(&x),
-                    "in [0, pi/2] rad",
-                ),
-                _ => (x > 0.0, "> 0"),
-            };
-            if !ok {
-                return Err(ThelenError::InvalidParam {
-                    field: name,
-                    value: x,
-                    expected,
+                    expected: "> 1/flen (the extrapolation starts above the isometric force)",
                 });
             }
         }
@@ -194,5 +173,25 @@ impl MuscleParams {
         } else {
             0.01 * self.optimal_fiber_length
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_table_is_the_struct() {
+        assert_eq!(ACOS_0_1, 0.1f64.acos());
+        let p = MuscleParams::default();
+        assert_eq!(p.to_array(), DEFAULTS);
+        assert!(p.validate().is_ok());
+        assert_eq!(FIELDS[14], "fv_linear_extrap_threshold");
+        let bad = MuscleParams { fv_linear_extrap_threshold: 0.5, ..p };
+        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "fv_linear_extrap_threshold", .. })));
+        let bad = MuscleParams { minimum_activation: 0.009, ..p };
+        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "minimum_activation", .. })));
+        assert!(MuscleParams { maximum_pennation_angle: std::f64::consts::FRAC_PI_2, ..p }.validate().is_ok());
+        assert!(MuscleParams { activation_time_constant: SIGNIFICANT_REAL, ..p }.validate().is_ok());
     }
 }
