@@ -1,28 +1,46 @@
 # thelen: two commands for a newcomer.
-#   make demo   sets everything up (a virtual environment in .venv, the Rust
-#               core built in release mode) and simulates the bundled default muscle
-#   make test   sets everything up and runs every test: cargo test, pytest, doctests
+#   make demo   sets up what the demo needs (a virtual environment in .venv with
+#               maturin, numpy and click; the Rust core built in release mode)
+#               and simulates the bundled default muscle
+#   make test   sets everything up (also the `dev` extra of pyproject.toml and,
+#               where it installs, opensim 4.6) and runs every test: cargo test,
+#               then plain pytest (the tests, the README's examples, the doctests:
+#               pyproject.toml [tool.pytest.ini_options])
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
-SOURCES := $(shell find crates python -name '*.rs' -o -name '*.py' -o -name Cargo.toml) pyproject.toml Cargo.toml
+SOURCES := $(shell find crates python -name '*.rs' -o -name '*.py' -o -name '*.pyi' -o -name Cargo.toml) pyproject.toml Cargo.toml
+# the packages of an extra of pyproject.toml, one a line (the one list of them)
+EXTRA = $(PY) -c 'import sys, tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"][sys.argv[1]]))'
 
 .PHONY: setup demo test test-rust test-python bench clean
 
-setup: $(VENV)/.built
+setup: $(VENV)/.built $(VENV)/.deps-test
 
-$(VENV)/.deps:
+# the demo's needs only: the build tool and the package's own dependencies
+$(VENV)/.deps-demo:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click matplotlib pytest scipy hypothesis
+	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click
+	touch $@
+
+# the tests' needs: the `dev` extra (all at once; if that fails, each alone,
+# so that only what cannot be installed here is missing and its tests skip),
+# then opensim 4.6, best effort (a 70 MB wheel that may not install)
+$(VENV)/.deps-test: $(VENV)/.deps-demo pyproject.toml
+	$(EXTRA) dev > $(VENV)/dev-requirements.txt
+	$(PY) -m pip install -q -r $(VENV)/dev-requirements.txt || \
+	  while read -r req; do \
+	    $(PY) -m pip install -q "$$req" || echo "note: $$req is not installable here; the tests that need it will skip"; \
+	  done < $(VENV)/dev-requirements.txt
 	@$(PY) -m pip install -q "opensim==4.6" || echo "note: opensim 4.6 is not installable here; the OpenSim comparison tests will skip"
 	touch $@
 
-$(VENV)/.built: $(VENV)/.deps $(SOURCES)
+$(VENV)/.built: $(VENV)/.deps-demo $(SOURCES)
 	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH maturin develop --release -q
 	touch $@
 
-demo: setup
+demo: $(VENV)/.built
 	$(VENV)/bin/thelen demo
 
 test: test-rust test-python
@@ -31,11 +49,9 @@ test-rust:
 	cargo test --release --workspace --exclude thelen-py
 
 test-python: setup
-	@$(PY) -c "import hypothesis" 2>/dev/null || $(PY) -m pip install -q hypothesis
-	$(PY) -m pytest tests README.md python/thelen --doctest-glob='README.md' --doctest-modules -q
+	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH pytest -q
 
 bench: setup
-	@$(PY) -m pip install -q "opensim==4.6" || echo "note: without opensim 4.6 the OpenSim columns are skipped"
 	$(PY) benchmarks/bench_evaluate.py --rust
 	$(PY) benchmarks/bench_simulate.py
 	$(PY) benchmarks/bench_opensim4.py

@@ -48,4 +48,5 @@ __all__ = [
     "UnknownMuscleError",
 ]
 
-__version__ = "0.1.0"
+#: The version, written once: the crates' (Cargo.toml [workspace.package]), which maturin also gives the wheel.
+from ._core import __version__  # noqa: E402

@@ -1,0 +1,134 @@
+"""Type stubs of ``thelen._core``, the PyO3 glue over the Rust core (crates/thelen-py/src/lib.rs).
+
+Private: the public API is ``thelen``. Arrays are contiguous float64; a
+column ``(n,)`` may also have length 1 (one value for all ``n`` states).
+Errors of the core arrive as the typed exceptions of ``thelen.errors``
+(``index``: the flat position of the state or muscle).
+"""
+
+from typing import Optional, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import ThelenError
+
+_Array = NDArray[np.float64]
+#: (name, symbol, unit, description, default, (lo, lo_open, hi, hi_open, expected))
+_ParamRow = tuple[str, str, str, str, float, tuple[float, bool, float, bool, str]]
+#: (kind: 0 constant, 1 continuous, 2 steps; times; coefficients (rows * pieces * 4, flat); rows; initial values (rows))
+_Signal = tuple[int, _Array, _Array, int, _Array]
+
+__version__: str
+"""The crates' version (Cargo.toml), the package's version."""
+OUTPUTS: list[str]
+"""The quantities of ``evaluate`` for ``"opensim2"``, in its row order."""
+OUTPUTS_OPENSIM4: list[str]
+"""The quantities of ``evaluate`` for ``"opensim4"``, in its row order."""
+FIELDS: list[str]
+"""The parameter names of ``"opensim2"``, in the order ``params`` takes them."""
+FIELDS_OPENSIM4: list[str]
+"""The parameter names of ``"opensim4"``, in the order ``params`` takes them."""
+PARAMS: list[_ParamRow]
+"""The parameter table of ``"opensim2"`` (crates/thelen/src/params.rs ``TABLE``), in ``FIELDS`` order."""
+PARAMS_OPENSIM4: list[_ParamRow]
+"""The parameter table of ``"opensim4"`` (crates/thelen/src/opensim4/params.rs ``TABLE``)."""
+SIGNIFICANT_REAL: float
+"""SimTK's SignificantReal, eps^(7/8): OpenSim's "not zero"."""
+SIM_OUTPUTS: list[str]
+"""The rows of ``simulate`` for ``"opensim2"``: states, inputs, then ``OUTPUTS``."""
+SIM_OUTPUTS_OPENSIM4: list[str]
+"""The rows of ``simulate`` for ``"opensim4"``."""
+MAX_THREADS: int
+"""The most worker threads a call may ask for (4 per core)."""
+
+def evaluate(
+    formulation: str,
+    params: Sequence[_Array],
+    activation: _Array,
+    fiber_length: _Array,
+    mtu_length: _Array,
+    excitation: Optional[_Array],
+    mtu_speed: _Array,
+    n: int,
+    threads: Optional[int] = None,
+) -> _Array:
+    """Every quantity of ``n`` states: shape (len(OUTPUTS of the formulation), n)."""
+
+def derivatives(
+    formulation: str,
+    params: Sequence[_Array],
+    excitation: _Array,
+    activation: _Array,
+    fiber_length: _Array,
+    mtu_length: _Array,
+    mtu_speed: _Array,
+    n: int,
+    threads: Optional[int] = None,
+) -> _Array:
+    """The state derivatives (activation rate, fiber velocity) of ``n`` states: shape (2, n)."""
+
+def active_force_length(norm_fiber_length: _Array, kshape_active: _Array, n: int) -> _Array:
+    """The Gaussian active force-length curve (opensim2), elementwise: shape (n,)."""
+
+def passive_force_length(norm_fiber_length: _Array, fmax_muscle_strain: _Array, kshape_passive: _Array, n: int) -> _Array:
+    """The exponential passive force-length curve (opensim2), elementwise: shape (n,)."""
+
+def tendon_force_length(tendon_strain: _Array, fmax_tendon_strain: _Array, n: int) -> _Array:
+    """The tendon force-strain curve (opensim2), elementwise: shape (n,)."""
+
+def force_velocity(norm_fiber_velocity: _Array, af: _Array, flen: _Array, n: int) -> _Array:
+    """The force-velocity multiplier (opensim2), elementwise: shape (n,)."""
+
+def force_velocity_inverse(
+    contractile_force: _Array,
+    activation: _Array,
+    active_force_length: _Array,
+    af: _Array,
+    flen: _Array,
+    damping: _Array,
+    n: int,
+) -> _Array:
+    """The normalized fiber velocity from the contractile force (opensim2), elementwise: shape (n,)."""
+
+def simulate(
+    formulation: str,
+    params: Sequence[_Array],
+    n: int,
+    t_out: _Array,
+    excitation: _Signal,
+    mtu_length: _Signal,
+    initial_activation: _Array,
+    initial_fiber_length: _Array,
+    rtol: float,
+    atol_activation: float,
+    atol_fiber_length: _Array,
+    h_max: float,
+    max_steps: int,
+    events: bool,
+    threads: Optional[int] = None,
+    outputs: Optional[Sequence[int]] = None,
+) -> tuple[_Array, list[list[int]], list[Optional[ThelenError]]]:
+    """Integrate ``n`` muscles: (rows of the chosen SIM_OUTPUTS, each n * len(t_out) values; per muscle
+    [accepted, rejected, evaluations, events, segments]; per muscle None or its typed error)."""
+
+def equilibrium(
+    formulation: str,
+    params: Sequence[_Array],
+    activation: _Array,
+    mtu_length: _Array,
+    n: int,
+    threads: Optional[int] = None,
+) -> _Array:
+    """The isometric fiber length of ``n`` states: shape (n,)."""
+
+def equilibrium_opensim(
+    params: Sequence[_Array],
+    activation: _Array,
+    mtu_length: _Array,
+    mtu_speed: _Array,
+    n: int,
+    threads: Optional[int] = None,
+) -> _Array:
+    """OpenSim 4.6's initial fiber equilibrium (opensim4) of ``n`` states: rows fiber length, status
+    (0 converged, 1 at the minimum length, 2 failed), iterations; shape (3, n)."""
