@@ -117,3 +117,16 @@ def test_the_cli_names_the_muscle_from_the_index(tmp_path):
     e = EquilibriumError("no isometric fiber length: too short (at index (1,))", index=(1,))
     assert _name_index(e, ["a", "b"]) == "muscle 'b': no isometric fiber length: too short (at index (1,))"
     assert _name_index(EquilibriumError("x"), ["a"]) == "x"
+
+
+def test_the_python_checks_are_typed_too():
+    t = np.array([0.0, 0.1, 0.1, 0.2])
+    with pytest.raises(InputError, match="strictly increasing") as info:
+        thelen.simulate(SOLEUS, t, 0.5, 0.3)
+    assert (info.value.field, info.value.index, info.value.value) == ("t", (2,), 0.1)
+    with pytest.raises(InputError) as info:
+        thelen.simulate(SOLEUS.stack([SOLEUS, SOLEUS]), np.linspace(0, 0.1, 3), 0.5, 0.3, initial_activation=[0.5, 1.2])
+    assert (info.value.field, info.value.index, info.value.value) == ("initial_activation", (1,), 1.2)
+    with pytest.raises(InputError) as info:
+        thelen.evaluate(SOLEUS, 0.5, 0.05, 0.3j)
+    assert info.value.field == "mtu_length" and isinstance(info.value, ValueError)

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["real_array", "shown_value"]
 
 _REAL_KINDS = "fiub"  # float, signed and unsigned int, bool
@@ -38,8 +40,9 @@ def shown_value(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _bad(name: str, what: str, expected: str) -> ValueError:
-    return ValueError(f"{name}: {what}; expected {expected}")
+def _bad(name: str, what: str, expected: str) -> InputError:
+    # field: the argument, or the parameter of "MuscleParams.flen"
+    return InputError(f"{name}: {what}; expected {expected}", field=name.rsplit(".", 1)[-1], expected=expected)
 
 
 def real_array(name: str, value: Any, expected: str = "a real number or an array of real numbers") -> np.ndarray:

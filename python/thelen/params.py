@@ -285,7 +285,7 @@ class MuscleParams(BaseParams):
     >>> MuscleParams(flen=1.0)
     Traceback (most recent call last):
     ...
-    ValueError: MuscleParams.flen must be > 1, got 1.0
+    thelen.errors.ParameterError: MuscleParams.flen must be > 1, got 1.0
     """
 
     FORMULATION = "opensim2"
@@ -342,7 +342,7 @@ class MuscleParams4(BaseParams):
     >>> MuscleParams4(fv_linear_extrap_threshold=0.5)
     Traceback (most recent call last):
     ...
-    ValueError: MuscleParams4.fv_linear_extrap_threshold must be > 1/flen, got 0.5 (flen = 1.4)
+    thelen.errors.ParameterError: MuscleParams4.fv_linear_extrap_threshold must be > 1/flen, got 0.5 (flen = 1.4)
     """
 
     FORMULATION = "opensim4"

@@ -82,9 +82,12 @@ def equilibrium_fiber_length(
     EquilibriumError
         No isometric fiber length exists (the message says why), or
         OpenSim's iteration does not converge (``method="opensim"``).
+    InputError
+        (a ValueError) An input outside its domain (activation in [0, 1]
+        for opensim2, finite for opensim4; mtu_length > 0), with its
+        ``field``, ``value`` and ``index``.
     ValueError
-        An input outside its domain (activation in [0, 1] for opensim2,
-        finite for opensim4; mtu_length > 0), or an unknown method.
+        An unknown method.
     """
     params = as_params(params)
     if method not in ("exact", "opensim"):
@@ -195,10 +198,13 @@ def _check_t(t: Any) -> np.ndarray:
     bad = ~np.isfinite(t)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"t: output times must be finite, got {t[i]!r} at index {i}")
+        raise InputError(f"t: output times must be finite, got {t[i]!r} at index {i}", field="t", index=(i,), value=float(t[i]), expected="finite")
     if (d <= 0).any():
         i = int(np.argmax(d <= 0))
-        raise ValueError(f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}")
+        raise InputError(
+            f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}",
+            field="t", index=(i + 1,), value=float(t[i + 1]), expected="strictly increasing",
+        )
     return np.ascontiguousarray(t)
 
 
@@ -230,10 +236,11 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
         t_bad = float(sig.times[piece] + r[k, row, piece])
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
         who = f" (muscle {row})" if c.shape[0] > 1 else ""
-        raise ValueError(
+        raise InputError(
             f"{name}{who}: the cubic spline through the values overshoots between its knots: "
             f"{float(val[k, row, piece])!r} at t = {t_bad!r} s (values must be {rng}); "
-            "use Signal.linear or Signal.steps, or add knots"
+            "use Signal.linear or Signal.steps, or add knots",
+            field=name, index=(row,) if c.shape[0] > 1 else None, value=float(val[k, row, piece]), t=t_bad, expected=rng,
         )
 
 
@@ -256,7 +263,7 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
     if out_of_range:
         idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
-        raise ValueError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}")
+        raise InputError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}", field=name, index=idx, value=float(v[idx]), expected=rng)
     if sig.kind == "cubic":
         _check_between_knots(sig, name, lo, hi)
     times = np.ascontiguousarray(sig.times if sig.times is not None else np.zeros(0), dtype=np.float64)
@@ -389,7 +396,10 @@ def simulate(
         if bad.any():
             i = int(np.argmax(bad.reshape(-1)))
             rng = f"in [{lo}, {hi}]" if hi is not None else "finite and > 0"
-            raise ValueError(f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""))
+            raise InputError(
+                f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""),
+                field=name, index=(i,) if arr.ndim else None, value=float(arr.reshape(-1)[i]), expected=rng,
+            )
         return np.ascontiguousarray(arr.reshape(-1), dtype=np.float64)
 
     a0 = initial(initial_activation, "initial_activation", u_lo, u_hi)
