@@ -123,3 +123,13 @@ def test_the_cli_shows_the_tables_symbols_and_units():
     for info in (FIELD_INFO, FIELD_INFO_OPENSIM4):
         for name, f in info.items():
             assert _SHORT[name] == (f.symbol, "deg" if f.unit == "rad" else f.unit)
+
+
+def test_doctests_leave_out_a_module_whose_extra_is_missing(monkeypatch):
+    import importlib.util
+    import runpy
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else real(name, *a))
+    ignored = runpy.run_path(str(ROOT / "conftest.py"))["collect_ignore"]
+    assert ignored == [str(Path("python", "thelen", "plot.py"))]  # the plot extra's module, and nothing else
