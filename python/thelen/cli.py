@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__
 from .errors import FileFormatError, ThelenError, UnknownMuscleError
-from .params import MuscleParams
+from .params import FIELD_INFO, FIELD_INFO_OPENSIM4, MuscleParams
 from .signal import Signal
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
@@ -489,26 +489,11 @@ def demo(output: str | None, plot_path: str | None, rtol: float) -> None:
 
 
 # -- info ------------------------------------------------------------------------------------------
+#: Each parameter's symbol and the unit it is shown in (the core's table; angles in degrees).
 _SHORT = {
-    "max_isometric_force": ("F0", "N"),
-    "optimal_fiber_length": ("l0", "m"),
-    "tendon_slack_length": ("lTs", "m"),
-    "pennation_angle_at_optimal": ("alpha0", "deg"),
-    "activation_time_constant": ("tau_act", "s"),
-    "deactivation_time_constant": ("tau_deact", "s"),
-    "vmax": ("Vmax", "l0/s"),
-    "vmax0": ("Vmax0", "l0/s"),
-    "fmax_tendon_strain": ("eps0T", ""),
-    "fmax_muscle_strain": ("eps0M", ""),
-    "kshape_active": ("gamma", ""),
-    "kshape_passive": ("kPE", ""),
-    "damping": ("damping", ""),
-    "af": ("Af", ""),
-    "flen": ("Flen", ""),
-    "max_contraction_velocity": ("vmax", "l0/s"),
-    "minimum_activation": ("a_min", ""),
-    "fv_linear_extrap_threshold": ("fv_thresh", ""),
-    "maximum_pennation_angle": ("phi_max", "deg"),
+    name: (f.symbol, "deg" if f.unit == "rad" else f.unit)
+    for table in (FIELD_INFO, FIELD_INFO_OPENSIM4)
+    for name, f in table.items()
 }
 
 
@@ -840,20 +825,18 @@ def _equilibrium(params, activation, mtu, speed, method, names, table):
             out = equilibrium_fiber_length(params, activation, mtu, speed, method=method)
     except EquilibriumError as exc:
         where = f"{table.path}: " if table is not None else ""
-        raise _fail(f"{where}{_name_index(str(exc), names)}") from None
+        raise _fail(f"{where}{_name_index(exc, names)}") from None
     for w in caught:
         click.echo(f"thelen: note: {', '.join(names)}: {_one_line(str(w.message))}", err=True)
     return out
 
 
-def _name_index(message: str, names: Sequence[str]) -> str:
-    """Replace a leading 'at index (i, ...)' muscle index in a core message by the muscle's name, where it is clear."""
-    import re
-
-    mt = re.search(r"at index \((\d+)", message) or re.search(r"at index (\d+)", message)
-    if mt and int(mt.group(1)) < len(names):
-        return f"muscle {names[int(mt.group(1))]!r}: {message}"
-    return message
+def _name_index(exc: ThelenError, names: Sequence[str]) -> str:
+    """The error's message, led by the muscle's name where its ``index`` names one."""
+    index = exc.index[0] if isinstance(exc.index, tuple) and exc.index else exc.index
+    if isinstance(index, int) and 0 <= index < len(names):
+        return f"muscle {names[index]!r}: {exc}"
+    return str(exc)
 
 
 def _mtu_table(path: str, names: Sequence[str]):
@@ -1301,7 +1284,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
             try:
                 l0[idx] = np.asarray(equilibrium_fiber_length(pg, a0[idx], lmt0), dtype=float)
             except EquilibriumError as exc_:
-                raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(str(exc_), [names[i] for i in idx])}") from None
+                raise _fail(f"initial fiber length at t0 = {t0:g} s: {_name_index(exc_, [names[i] for i in idx])}") from None
 
     parts: list = []
 

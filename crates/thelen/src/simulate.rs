@@ -28,7 +28,7 @@
 //!   keeps its own steps, segments and events, and the stages of their step
 //!   attempts are evaluated together by `lanes::MuscleLanes::rates`, which
 //!   the compiler vectorizes. Its arithmetic is `muscle::fiber_kinetics`'s
-//!   with `lanes::exp_polynomial` for `exp` (within 2 ulp), so the
+//!   with `fastmath::exp_polynomial` for `exp` (within 2 ulp), so the
 //!   right-hand side integrated agrees with `muscle::derivatives` to about
 //!   1e-13 relative (1e-10 in the secant extrapolations of the inverse
 //!   force-velocity relation, which divide by 1e-6), far below any
@@ -831,26 +831,14 @@ fn finish_stats(sol: &mut Solution, solver: &Dopri5<2>) {
 }
 
 fn integration_error(e: Dopri5Error<ThelenError>) -> ThelenError {
-    match e {
-        Dopri5Error::StepSizeUnderflow { t, h } => ThelenError::Integration {
-            t,
-            reason: format!("step size underflow (h = {h:e} s)"),
-        },
-        Dopri5Error::TooManySteps { t, max_steps } => ThelenError::Integration {
-            t,
-            reason: format!("more than {max_steps} steps (raise max_steps or loosen rtol)"),
-        },
-        Dopri5Error::NonFiniteDerivative { t } => ThelenError::Integration {
-            t,
-            reason: "the state derivative is not finite".into(),
-        },
-        Dopri5Error::Domain { t, error } => ThelenError::Integration {
-            t,
-            reason: format!("the state left the valid domain: {error}"),
-        },
-        other => ThelenError::Integration {
-            t: f64::NAN,
-            reason: format!("{other:?}"),
-        },
-    }
+    let (t, reason, cause) = match e {
+        Dopri5Error::StepSizeUnderflow { t, h } => (t, format!("step size underflow (h = {h:e} s)"), None),
+        Dopri5Error::TooManySteps { t, max_steps } => {
+            (t, format!("more than {max_steps} steps (raise max_steps or loosen rtol)"), None)
+        }
+        Dopri5Error::NonFiniteDerivative { t } => (t, "the state derivative is not finite".into(), None),
+        Dopri5Error::Domain { t, error } => (t, format!("the state left the valid domain: {error}"), Some(Box::new(error))),
+        other => (f64::NAN, format!("{other:?}"), None),
+    };
+    ThelenError::Integration { t, reason, cause }
 }
