@@ -1196,7 +1196,8 @@ Output: a Storage .sto with, per muscle, '/forceset/NAME/activation',
 other quantities of the model (excitation, mtu_length, mtu_speed,
 norm_fiber_length, tendon_strain, ..., SI units). Written only after a
 successful run (atomically); --plot draws excitation, activation, fiber
-length and tendon force.
+length and tendon force (one panel per quantity up to 6 muscles, else a grid
+of small panels, one cell per muscle), with --reference's traces overlaid.
 
 \b
 Examples:
@@ -1225,10 +1226,13 @@ Examples:
 @click.option("--threads", type=_Threads(), help="Worker threads (default: all cores).")
 @click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The trajectories (Storage .sto).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw a figure (.png, .pdf or .svg).")
+@click.option("--reference", "references", multiple=True, metavar="FILE.sto",
+              help="With --plot: overlay these traces (e.g. OpenSim's *_states.sto, CMC's *_Actuation_force.sto; repeat); "
+                   "'thelen compare' gives the differences.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary and no progress line.")
 @_formulation_option
 def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t0, t1, dt, rtol, threads, output, plot_path,
-             quiet, formulation):
+             references, quiet, formulation):
     from .simulation import SIM_OUTPUTS_OF
     from .simulation import simulate as run_simulation
 
@@ -1236,12 +1240,16 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     png = _check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
     _refuse_overwriting_inputs({"-o": output, "--plot": plot_path},
                                {"MODEL": model, "--excitation": excitation, "--mtu-length": mtu_length,
-                                "--mtu-speed": mtu_speed, "--initial-state": initial_state})
+                                "--mtu-speed": mtu_speed, "--initial-state": initial_state,
+                                **{f"--reference {r}": r for r in references}})
+    if references and png is None:
+        raise _fail("--reference overlays traces on the figure: give --plot OUT.png too (or use 'thelen compare')")
     if png is not None:
         _plot_module()
     m = _read_model(model, formulation)
     names = _select(m, muscles)
     n = len(names)
+    refs = _reference_traces(references, names) if references else None
 
     # one batch per formulation (and, within it, per kind of control): [(indices into names, params, excitation)]
     groups = []
@@ -1322,7 +1330,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     try:
         if png is not None:
             plot = _plot_module()
-            outputs.figure(lambda p, fmt: plot.plot_simulation(result, names, p, format=fmt,
+            outputs.figure(lambda p, fmt: plot.plot_simulation(result, names, p, format=fmt, reference=refs,
                                                                title=f"{m.path.name}: {n} muscle{'s' if n != 1 else ''}"), png)
         desc = [f"thelen {__version__} simulate {m.path.name}"]
         meta = {
@@ -1355,3 +1363,89 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
         click.echo(_table(["muscle", "peak tendon force (N)", "fiber length (mm)", "activation", "formulation"], rows,
                           "lrrrl"))
         click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))
+
+
+# -- compare ------------------------------------------------------------------------------------------
+COMPARE_HELP = """\
+Compare RESULT.sto with REFERENCE.sto: per muscle and quantity, the largest
+and the RMS difference.
+
+\b
+Typical use: thelen simulate's output against OpenSim's *_states.sto of the
+same trial (activation, fiber_length), or against CMC's *_Actuation_force.sto
+(tendon_force). Columns are paired by muscle name and quantity whatever
+OpenSim label style each file uses: '/forceset/NAME/QUANTITY' (4.x states,
+thelen), 'NAME.QUANTITY' (2.x/3.x states), 'NAME|QUANTITY'. A bare 'NAME'
+column takes its quantity from the file name (..._Actuation_force:
+tendon_force, ..._Length: mtu_length, ..._FiberLength: fiber_length, ...) or
+from --bare-quantity. Other columns (coordinates, /jointset/...) are ignored.
+
+\b
+Times: the differences are taken at the reference's times inside the span
+both files cover (--at result: the result's). Where the other file has no
+row at such a time (within 1e-8 s) it is interpolated linearly between its
+neighbouring rows; the first line of the output says how many times that was.
+NaN values (a simulation that failed part-way) are left out and counted.
+
+\b
+Output: a table (muscle, quantity, max |diff| and when, RMS diff, the
+reference's max |value| for scale, SI unit); --plot draws both traces,
+one small cell per muscle.
+
+\b
+Examples:
+  thelen compare out.sto leg6dof9musc_CMC_states.sto
+  thelen compare out.sto leg6dof9musc_CMC_states.sto --muscle soleus_r,tib_ant_r --plot cmp.png
+  thelen compare out.sto leg6dof9musc_CMC_Actuation_force.sto --quantity tendon_force
+"""
+
+
+@main.command("compare", help=COMPARE_HELP,
+              short_help="Compare a result with a reference (OpenSim's states...): max and RMS difference per muscle.")
+@click.argument("result", metavar="RESULT.sto")
+@click.argument("reference", metavar="REFERENCE.sto")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default: all in both files).")
+@click.option("--quantity", "quantities", multiple=True, metavar="NAME",
+              help="Only these quantities (activation, fiber_length, tendon_force...; repeat or comma-separate; default: all in both files).")
+@click.option("--at", "at", type=click.Choice(["reference", "result"]), default="reference", show_default=True,
+              help="Whose times the differences are taken at.")
+@click.option("--bare-quantity", "bare_quantity", metavar="NAME",
+              help="The quantity of bare muscle columns ('NAME'), instead of the one the file name implies.")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw both traces per muscle (.png, .pdf or .svg).")
+def compare_command(result: str, reference: str, muscles: Sequence[str], quantities: Sequence[str], at: str,
+                    bare_quantity: str | None, plot_path: str | None) -> None:
+    from .compare import compare
+
+    res = _check_input(result, "the result")
+    ref = _check_input(reference, "the reference")
+    png = _check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
+    _refuse_overwriting_inputs({"--plot": plot_path}, {"RESULT": result, "REFERENCE": reference})
+    plot = _plot_module() if png is not None else None
+    c = compare(res, ref, muscles=list(muscles) or None, quantities=list(quantities) or None, at=at,
+                bare_quantity=bare_quantity)
+    outputs = _Outputs()
+    try:
+        if plot is not None:
+            outputs.figure(lambda p, fmt: plot.plot_comparison(c, p, format=fmt, title=f"{res.name} vs {ref.name}"), png)
+        outputs.publish()
+    finally:
+        outputs.discard()
+    click.echo(f"{res} vs the reference {ref}: {c.note}")
+    click.echo(c.table())
+    for side, who in ((c.only_in_result, "only in the result"), (c.only_in_reference, "only in the reference")):
+        if side and not muscles:
+            click.echo(f"not compared, {who}: {', '.join(side[:12])}" + (f", ... ({len(side)} in all)" if len(side) > 12 else ""))
+    if any(r.n_missing for r in c.rows):
+        click.echo("note: NaN values (a failed simulation?) were left out; see the last column", err=True)
+    if png is not None:
+        click.echo(f"wrote {png}")
+
+
+def _reference_traces(paths: Sequence[str], names: Sequence[str]) -> list:
+    """simulate --reference: the reference files read and checked before any work."""
+    from .compare import traces
+    from .plot import _SIM_PANELS, _check_reference_muscles
+
+    refs = [traces(_check_input(p, "the reference"), "reference") for p in paths]
+    _check_reference_muscles(refs, names, [q for q, _, _ in _SIM_PANELS])
+    return refs

@@ -162,7 +162,8 @@ def _bare_quantity(*names: str) -> str | None:
 
 def traces(source: Any, what: str = "table", *, bare_quantity: str | None = None) -> Traces:
     """The muscle trajectories of a ``.sto`` path, a :class:`~thelen.io.StoTable` or a
-    :class:`~thelen.SimulationResult` (whose ``names`` name its muscles), by (muscle, quantity).
+    :class:`~thelen.SimulationResult` (whose ``names`` name its muscles), by (muscle, quantity);
+    a :class:`Traces` is returned as it is.
 
     Bare muscle columns get ``bare_quantity``, else the quantity the file or table name implies
     (:data:`BARE_QUANTITIES`), else they are left out. ``what`` names the side in messages.
@@ -170,6 +171,8 @@ def traces(source: Any, what: str = "table", *, bare_quantity: str | None = None
     from .io import StoTable, read_sto
     from .simulation import SimulationResult
 
+    if isinstance(source, Traces):
+        return source
     if isinstance(source, SimulationResult):
         return _result_traces(source, what)
     if isinstance(source, (str, os.PathLike)):

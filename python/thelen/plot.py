@@ -7,8 +7,12 @@
   overlaid (``plot_curves([MuscleParams(), MuscleParams4()])`` shows how
   the two formulations differ).
 * :func:`plot_simulation`: excitation and activation, fiber length and
-  tendon force over time, one line per muscle (a result of either
-  formulation).
+  tendon force over time (a result of either formulation): for up to
+  :data:`STACKED_MAX` muscles one panel per quantity with a line per
+  muscle; for more, a grid of small panels, one cell per muscle. Reference
+  traces (OpenSim's ``*_states.sto``...) can be overlaid.
+* :func:`plot_comparison`: a :class:`thelen.compare.Comparison` as a grid of
+  small panels, one cell per muscle, result and reference overlaid.
 
 matplotlib is imported inside the functions (``pip install thelen[plot]``),
 so ``import thelen`` never needs it. With ``path`` the figure is drawn with
@@ -18,12 +22,14 @@ the non-interactive Agg backend and saved (the format follows the suffix:
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["plot_curves", "plot_simulation", "curve_fields", "CURVE_FIELDS", "CURVE_FIELDS_OPENSIM4"]
+__all__ = ["plot_curves", "plot_simulation", "plot_comparison", "curve_fields", "CURVE_FIELDS", "CURVE_FIELDS_OPENSIM4",
+           "STACKED_MAX"]
 
 #: Curve constants of a MuscleParams (the fields that shape the normalized curves).
 CURVE_FIELDS: tuple[str, ...] = ("kshape_active", "fmax_muscle_strain", "kshape_passive", "fmax_tendon_strain", "af", "flen")
@@ -51,13 +57,13 @@ def _pyplot():
     return matplotlib
 
 
-def _figure(figsize):
+def _figure(figsize, layout: str | None = "constrained"):
     """A Figure not attached to pyplot (no GUI, no global state): Agg canvas."""
     _pyplot()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize, layout="constrained")
+    fig = Figure(figsize=figsize, layout=layout)
     FigureCanvasAgg(fig)
     return fig
 
@@ -263,6 +269,100 @@ def plot_curves(
     return fig
 
 
+#: plot_simulation draws one panel per quantity (a line per muscle) up to this many muscles, a grid
+#: of small panels (one cell per muscle) beyond.
+STACKED_MAX = 6
+
+#: The quantities of plot_simulation's panels: (quantity, axis label, scale to the shown unit).
+_SIM_PANELS = (("activation", "activation", 1.0), ("fiber_length", "fiber length (mm)", 1000.0),
+               ("tendon_force", "tendon force (N)", 1.0))
+
+
+def _references(reference: Any) -> list:
+    """The reference traces (thelen.compare.Traces) of one source or a list of sources."""
+    from .compare import traces
+
+    if reference is None:
+        return []
+    sources = list(reference) if isinstance(reference, (list, tuple)) else [reference]
+    return [traces(src, "reference") for src in sources]
+
+
+def _reference_lines(refs: list, muscle: str, quantity: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(r.t, r.values[(muscle, quantity)]) for r in refs if (muscle, quantity) in r.values]
+
+
+def _check_reference_muscles(refs: list, names: Sequence[str], quantities: Sequence[str]) -> None:
+    from .errors import FileFormatError
+
+    for r in refs:
+        if not any((m, q) in r.values for m in names for q in quantities):
+            have = sorted({q for (_, q) in r.values})
+            raise FileFormatError(
+                f"{r.source}: no reference trace for the muscles plotted ({', '.join(list(names)[:8])}"
+                f"{', ...' if len(names) > 8 else ''}) and {', '.join(quantities)}: it has muscles "
+                f"{', '.join(r.muscles[:8]) or 'none'}{', ...' if len(r.muscles) > 8 else ''} with {', '.join(have) or 'nothing'}"
+            )
+
+
+def _grid_shape(n: int) -> tuple[int, int]:
+    """(rows, columns) of cells for n muscles: about square, a little wider for many."""
+    ncols = max(1, math.ceil(math.sqrt(n))) + (1 if n > 12 else 0)
+    ncols = min(ncols, n)
+    return math.ceil(n / ncols), ncols
+
+
+def _grid_figure(n: int, cell_width: float, cell_height: float):
+    """A figure for n cells (fixed margins in inches, no layout engine: fast with hundreds of
+    axes): (figure, rows, columns)."""
+    nrows, ncols = _grid_shape(n)
+    width, height = 0.7 + cell_width * ncols, 1.25 + cell_height * nrows
+    fig = _figure((max(6.0, width), height), layout=None)
+    width = max(6.0, width)
+    fig.subplots_adjust(left=0.55 / width, right=1 - 0.12 / width, top=1 - 0.8 / height, bottom=0.45 / height,
+                        wspace=0.38, hspace=0.3)
+    return fig, nrows, ncols
+
+
+def _grid_titles(fig, title: str, handles: list, labels: list[str]) -> None:
+    """The title, and under it the legend in one row, above the grid; 'time (s)' under it."""
+    height = fig.get_figheight()
+    fig.suptitle(title, fontsize=12, y=1 - 0.1 / height, va="top")
+    fig.legend(handles, labels, loc="center", bbox_to_anchor=(0.5, 1 - 0.52 / height), fontsize=8,
+               ncols=len(labels), frameon=False)
+    fig.supxlabel("time (s)", fontsize=9, y=0.05 / height, va="bottom")
+
+
+def _cells(fig, n: int, k: int, span: tuple[float, float]) -> list[list[Any]]:
+    """n cells of k stacked axes each (sharing the time axis within a cell; all with the time
+    span ``span``), in a grid of about square shape."""
+    from matplotlib.ticker import MaxNLocator
+
+    nrows, ncols = _grid_shape(n)
+    sp = fig.subplotpars
+    outer = fig.add_gridspec(nrows, ncols, left=sp.left, right=sp.right, top=sp.top, bottom=sp.bottom,
+                             wspace=sp.wspace, hspace=sp.hspace)
+    cells: list[list[Any]] = []
+    for i in range(n):
+        r, c = divmod(i, ncols)
+        inner = outer[r, c].subgridspec(k, 1, hspace=0.05)
+        axes: list[Any] = []
+        for j in range(k):
+            ax = fig.add_subplot(inner[j], sharex=axes[0] if axes else None)  # shared within the cell only:
+            if not axes:                                                      # a group of hundreds is slow
+                ax.set_xlim(*span)
+                ax.set_autoscalex_on(False)
+            ax.tick_params(labelsize=6, length=2, pad=1)
+            ax.yaxis.set_major_locator(MaxNLocator(3))  # few ticks: readable, and fast with hundreds of axes
+            ax.xaxis.set_major_locator(MaxNLocator(4))
+            ax.grid(True, color="0.9", lw=0.5)
+            if j < k - 1:
+                ax.tick_params(labelbottom=False)
+            axes.append(ax)
+        cells.append(axes)
+    return cells
+
+
 def plot_simulation(
     result: Any,
     names: Sequence[str] | None = None,
@@ -270,15 +370,33 @@ def plot_simulation(
     *,
     title: str | None = None,
     format: str | None = None,
+    reference: Any = None,
+    layout: str = "auto",
 ):
-    """Excitation and activation, fiber length, tendon force over time: one column, three rows.
+    """Excitation and activation, fiber length, tendon force over time.
 
-    One line (one colour) per muscle; in the top panel the excitation is
-    dashed and the activation solid, in the same colour. ``result`` is a
-    :class:`thelen.SimulationResult` of one muscle or a set; ``names``
-    labels the muscles (default: ``result.names``, else "muscle 0"...). Up to
-    ~10 muscles stay readable (colours from tab10; more muscles reuse them
-    with other line styles). Returns the Figure; saves it to ``path`` when given.
+    ``result`` is a :class:`thelen.SimulationResult` of one muscle or a set;
+    ``names`` labels the muscles (default: ``result.names``, else "muscle 0"...).
+
+    ``layout="stacked"`` (the default up to :data:`STACKED_MAX` muscles): one
+    column, three rows, one line (one colour) per muscle; in the top panel
+    the excitation is dashed and the activation solid, in the same colour.
+    ``layout="grid"`` (the default beyond): one small cell per muscle, in a
+    grid of about square shape (54 muscles: 6 rows of 9), each cell three
+    stacked panels sharing the time axis: excitation (grey) and activation,
+    fiber length (mm), tendon force (N); the y-axes are each muscle's own.
+
+    ``reference``: traces to overlay (black dashed in the grid; dotted, in
+    the muscle's colour, when stacked), e.g. OpenSim's ``*_states.sto``
+    (activation and fiber length) and CMC's ``*_Actuation_force.sto``
+    (tendon force): a ``.sto`` path, a :class:`~thelen.io.StoTable` or a
+    :class:`~thelen.SimulationResult`, or a list of them, with columns matched
+    by muscle name and quantity in any OpenSim label style (see
+    :func:`thelen.compare.traces`); each is drawn on its own times. A
+    reference with none of the plotted muscles' quantities is a
+    FileFormatError naming what it has.
+
+    Returns the Figure; saves it to ``path`` when given.
     """
     t = np.asarray(result.t)
     act = np.atleast_2d(result.activation)
@@ -288,10 +406,24 @@ def plot_simulation(
     names = list(names)
     if len(names) != n:
         raise ValueError(f"plot_simulation: {len(names)} names for {n} muscles")
-    exc = np.atleast_2d(result.excitation)
-    lm = np.atleast_2d(result.fiber_length)
-    ft = np.atleast_2d(result.tendon_force)
+    if layout not in ("auto", "stacked", "grid"):
+        raise ValueError(f"plot_simulation: layout must be 'auto', 'stacked' or 'grid', got {layout!r}")
+    refs = _references(reference)
+    _check_reference_muscles(refs, names, [q for q, _, _ in _SIM_PANELS])
+    data = {"excitation": np.atleast_2d(result.excitation), "activation": act,
+            "fiber_length": np.atleast_2d(result.fiber_length), "tendon_force": np.atleast_2d(result.tendon_force)}
+    if layout == "grid" or (layout == "auto" and n > STACKED_MAX):
+        fig = _simulation_grid(t, data, names, refs, title)
+    else:
+        fig = _simulation_stacked(t, data, names, refs)
+        fig.suptitle(title or f"Simulation of {n} muscle{'s' if n != 1 else ''}", fontsize=13)
+    _save(fig, path, format)
+    return fig
 
+
+def _simulation_stacked(t, data, names, refs):
+    n = len(names)
+    exc, act, lm, ft = data["excitation"], data["activation"], data["fiber_length"], data["tendon_force"]
     fig = _figure((9, 8.5 if n <= 6 else 9.5))
     axs = fig.subplots(3, 1, sharex=True)
     _pyplot()
@@ -308,6 +440,10 @@ def plot_simulation(
         axs[0].plot(t, act[i], color=c, lw=1.8, ls=ls, label=name)
         axs[1].plot(t, lm[i] * mm, color=c, lw=1.8, ls=ls, label=name)
         axs[2].plot(t, ft[i], color=c, lw=1.8, ls=ls, label=name)
+    for i, name in enumerate(names):  # after the results: the results' lines keep their indices
+        for ax, (q, _, scale) in zip(axs, _SIM_PANELS):
+            for rt, rv in _reference_lines(refs, name, q):
+                ax.plot(rt, rv * scale, color=cmap(i % 10), lw=1.3, ls=":", alpha=0.9)
     axs[0].set(ylabel="excitation, activation (0-1)", ylim=(-0.02, 1.05), title="Excitation (dashed) and activation (solid)")
     axs[1].set(ylabel="fiber length (mm)", title="Fiber length")
     axs[2].set(ylabel="tendon force (N)", xlabel="time (s)", title="Tendon force", ylim=(0, None))
@@ -318,10 +454,79 @@ def plot_simulation(
     handles = [Line2D([], [], color=cmap(i % 10), lw=1.8, ls=styles[(i // 10) % len(styles)]) for i in range(n)]
     handles += [Line2D([], [], color="0.3", lw=1.0, ls="--"), Line2D([], [], color="0.3", lw=1.8)]
     labels = names + ["excitation", "activation"]
+    if refs:
+        handles.append(Line2D([], [], color="0.3", lw=1.3, ls=":"))
+        labels.append("reference (dotted)")
     if n <= 3:
         axs[0].legend(handles, labels, loc="upper right", fontsize=9, ncols=1)
     else:
         fig.legend(handles, labels, loc="outside right center", fontsize=9, ncols=1 if n <= 14 else 2)
-    fig.suptitle(title or f"Simulation of {n} muscle{'s' if n != 1 else ''}", fontsize=13)
+    return fig
+
+
+def _simulation_grid(t, data, names, refs, title):
+    n = len(names)
+    fig, nrows, ncols = _grid_figure(n, 2.1, 2.3)
+    _pyplot()
+    from matplotlib.lines import Line2D
+
+    colors = {"activation": "C0", "fiber_length": "C1", "tendon_force": "C2"}
+    for i, (name, axes) in enumerate(zip(names, _cells(fig, n, 3, (t[0], t[-1])))):
+        axes[0].plot(t, data["excitation"][i], color="0.55", lw=0.8, ls="--")
+        for ax, (q, label, scale) in zip(axes, _SIM_PANELS):
+            ax.plot(t, data[q][i] * scale, color=colors[q], lw=1.2)
+            for rt, rv in _reference_lines(refs, name, q):
+                ax.plot(rt, rv * scale, color="k", lw=0.9, ls="--", alpha=0.85)
+        axes[0].set_ylim(-0.02, 1.05)
+        axes[0].set_title(name, fontsize=8, pad=2)
+        if i % ncols == 0:
+            for ax, (_, label, _) in zip(axes, _SIM_PANELS):
+                ax.set_ylabel(label.replace(" (", "\n("), fontsize=6)
+    handles = [Line2D([], [], color="0.55", lw=0.8, ls="--"), Line2D([], [], color="C0", lw=1.2),
+               Line2D([], [], color="C1", lw=1.2), Line2D([], [], color="C2", lw=1.2)]
+    labels = ["excitation", "activation", "fiber length (mm)", "tendon force (N)"]
+    if refs:
+        handles.append(Line2D([], [], color="k", lw=0.9, ls="--"))
+        labels.append("reference")
+    _grid_titles(fig, title or f"Simulation of {n} muscles", handles, labels)
+    return fig
+
+
+def plot_comparison(
+    comparison: Any,
+    path: str | os.PathLike | None = None,
+    *,
+    title: str | None = None,
+    format: str | None = None,
+):
+    """A :class:`thelen.compare.Comparison` as a grid of small panels: one cell per muscle, one
+    panel per quantity compared, the result (solid) and the reference (black dashed) at the
+    compared times, each panel labelled with its quantity and largest difference. Lengths are
+    shown in mm. Returns the Figure; saves it to ``path`` when given."""
+    muscles = comparison.muscles
+    if not muscles:
+        raise ValueError("plot_comparison: the comparison is empty")
+    by_muscle = {m: [r for r in comparison.rows if r.muscle == m] for m in muscles}
+    k = max(len(v) for v in by_muscle.values())
+    fig, nrows, ncols = _grid_figure(len(muscles), 2.2, 0.35 + 0.8 * k)
+    _pyplot()
+    from matplotlib.lines import Line2D
+
+    t = comparison.t
+    for m, axes in zip(muscles, _cells(fig, len(muscles), k, (t[0], t[-1]))):
+        rows = by_muscle[m]
+        for ax, r in zip(axes, rows):
+            scale, unit = (1000.0, "mm") if r.unit == "m" else (1.0, r.unit)
+            key = (r.muscle, r.quantity)
+            ax.plot(t, comparison.result_values[key] * scale, color="C0", lw=1.2)
+            ax.plot(t, comparison.reference_values[key] * scale, color="k", lw=0.9, ls="--", alpha=0.85)
+            ax.text(0.02, 0.96, f"{r.quantity}{f' ({unit})' if unit else ''}, max |diff| {r.max_abs_diff * scale:.2g}",
+                    transform=ax.transAxes, fontsize=6, va="top", ha="left", color="0.25")
+        for ax in axes[len(rows):]:
+            ax.set_visible(False)
+        axes[len(rows) - 1].tick_params(labelbottom=True)
+        axes[0].set_title(m, fontsize=8, pad=2)
+    _grid_titles(fig, title or f"Comparison of {len(muscles)} muscle{'s' if len(muscles) != 1 else ''} with the reference",
+                 [Line2D([], [], color="C0", lw=1.2), Line2D([], [], color="k", lw=0.9, ls="--")], ["result", "reference"])
     _save(fig, path, format)
     return fig
