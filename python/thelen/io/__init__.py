@@ -5,12 +5,15 @@ Only NumPy and the standard library are needed; OpenSim itself is not.
 * :func:`read_osim` -> :class:`OsimModel`: Thelen 2003 muscle parameters.
 * :func:`read_sto` -> :class:`StoTable`, :func:`write_sto`: time series.
 * :func:`read_controls` -> ``{name: Signal}``, :func:`controls_for`: excitations.
+* :func:`mtu_lengths` -> :class:`MtuLengths`: muscle-tendon lengths and speeds from
+  joint kinematics, computed by OpenSim itself (needs the ``opensim`` extra).
 """
 
 from __future__ import annotations
 
 from .controls import control_name, controls_for, read_controls
 from .osim import NEW_DEFAULTS, THELEN_TAGS, OsimModel, opensim_era, read_osim
+from .mtu import MtuLengths, mtu_lengths
 from .sto import StoTable, read_sto, write_sto
 
 __all__ = [
@@ -25,4 +28,6 @@ __all__ = [
     "read_controls",
     "controls_for",
     "control_name",
+    "mtu_lengths",
+    "MtuLengths",
 ]
