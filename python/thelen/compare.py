@@ -137,12 +137,14 @@ def unit_of(quantity: str) -> str:
 @dataclass(frozen=True)
 class Traces:
     """Trajectories by muscle and quantity: ``t`` (T,), ``values[(muscle, quantity)]`` (T,),
-    ``muscles`` in the order of their first column, ``source`` (the file, or a description)."""
+    ``muscles`` in the order of their first column, ``source`` (the file, or a description),
+    ``bare`` (bare column names left out: no quantity known for them)."""
 
     t: np.ndarray
     values: dict[tuple[str, str], np.ndarray]
     muscles: list[str]
     source: str
+    bare: tuple[str, ...] = ()
 
     def quantities(self, muscle: str) -> list[str]:
         """The quantities this side has for ``muscle``."""
@@ -182,7 +184,7 @@ def traces(source: Any, what: str = "table", *, bare_quantity: str | None = None
     else:
         raise TypeError(f"compare: the {what} must be a .sto path, a StoTable or a SimulationResult, "
                         f"got {type(source).__name__}")
-    where = str(table.path) if table.path is not None else f"the {what} table {table.name!r}"
+    where = str(table.path) if table.path is not None else f"(table {table.name!r})"
     bare = bare_quantity
     if bare is None:
         bare = _bare_quantity(*([table.path.stem] if table.path is not None else []), table.name)
@@ -206,7 +208,8 @@ def traces(source: Any, what: str = "table", *, bare_quantity: str | None = None
                 values[(muscle, bare)] = col
                 if muscle not in muscles:
                     muscles.append(muscle)
-    return Traces(np.asarray(table.time, float), values, muscles, where)
+    left_out = tuple(bare_cols) if bare is None else ()
+    return Traces(np.asarray(table.time, float), values, muscles, where, left_out)
 
 
 def _result_traces(result: Any, what: str) -> Traces:
@@ -219,7 +222,7 @@ def _result_traces(result: Any, what: str) -> Traces:
         for k in result.keys():
             v = np.asarray(result[k], float)
             values[(name, k)] = v if v.ndim == 1 else v[i]
-    return Traces(t, values, names, f"the {what} (a SimulationResult)")
+    return Traces(t, values, names, "(a SimulationResult)")
 
 
 @dataclass(frozen=True)
@@ -416,9 +419,15 @@ def compare(
                                           f"(its muscles: {_names(side.muscles)})")
         common = want_m
     if not common:
+        hint = ""
+        for side, other in ((res, ref), (ref, res)):
+            named = [b for b in side.bare if b in other.muscles]
+            if named:
+                hint = (f"; {side.source} has bare columns named as muscles ({_names(named, 4)}) but its name does not "
+                        "say what they hold: give bare_quantity (thelen compare --bare-quantity)")
         raise FileFormatError(
             f"compare: no muscle in common: the result {res.source} has {_names(res.muscles)}; "
-            f"the reference {ref.source} has {_names(ref.muscles)}"
+            f"the reference {ref.source} has {_names(ref.muscles)}{hint}"
         )
     pairs: list[tuple[str, str]] = []
     for m in common:
@@ -439,7 +448,6 @@ def compare(
         raise FileFormatError(
             f"compare: the muscles in common ({_names(common)}) have no quantity in common: the result {res.source} has "
             f"{_names(have_res)}; the reference {ref.source} has {_names(have_ref)}"
-            + ("" if bare_quantity or have_ref or have_res else "; bare muscle columns need bare_quantity (--quantity)")
         )
 
     lo = max(res.t[0], ref.t[0])
