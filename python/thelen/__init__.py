@@ -15,6 +15,7 @@ from . import curves, io, reference
 from ._core import MAX_THREADS
 from .model import OUTPUTS, OUTPUTS_OPENSIM4, Evaluation, derivatives, evaluate
 from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equilibrium_fiber_length, simulate
+from .compare import Comparison, compare
 
 __all__ = [
     "MuscleParams",
@@ -37,6 +38,8 @@ __all__ = [
     "SIM_OUTPUTS",
     "SIM_OUTPUTS_OPENSIM4",
     "equilibrium_fiber_length",
+    "compare",
+    "Comparison",
     "curves",
     "io",
     "reference",

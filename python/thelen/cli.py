@@ -1,7 +1,7 @@
 """The ``thelen`` command line (also ``python -m thelen``).
 
-Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``;
-``thelen COMMAND --help`` explains each. Every problem with the input (a
+Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``,
+``compare``, ``mtu-lengths``; ``thelen COMMAND --help`` explains each. Every problem with the input (a
 missing or malformed file, an unknown muscle, a table without the needed
 columns, times that do not cover the requested span...) ends the run with
 one line ``thelen: error: ...`` on stderr and exit status 1 (2 for a misused
@@ -420,6 +420,8 @@ Start here:
   thelen equilibrium MODEL.osim --activation 0.5 --mtu-length 0.3
   thelen simulate MODEL.osim --excitation controls.xml \\
       --mtu-length MuscleAnalysis_Length.sto -o out.sto --plot out.png
+  thelen mtu-lengths MODEL.osim ik.mot -o lengths.sto --speed-output speeds.sto
+  thelen compare out.sto opensim_states.sto --plot compare.png
 
 Run 'thelen COMMAND --help' for the details and more examples of a command.
 Units are SI throughout: s, m, N, rad.
