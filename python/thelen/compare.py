@@ -30,6 +30,9 @@ times that happened. A value that is NaN on either side (a simulation that
 failed part-way) is left out of that quantity's maximum and RMS and counted
 in ``n_missing``; the table flags it.
 
+``thelen.compare`` is the function (as ``thelen.simulate``); the other names
+of this module are imported from it: ``from thelen.compare import traces``.
+
 Mismatches raise :class:`~thelen.errors.FileFormatError` naming both sides:
 no muscle in common (with the muscles of each), a muscle or quantity asked
 for that one side lacks, no common quantity, or spans that do not overlap.

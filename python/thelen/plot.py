@@ -521,7 +521,8 @@ def plot_comparison(
             ax.plot(t, comparison.result_values[key] * scale, color="C0", lw=1.2)
             ax.plot(t, comparison.reference_values[key] * scale, color="k", lw=0.9, ls="--", alpha=0.85)
             ax.text(0.02, 0.96, f"{r.quantity}{f' ({unit})' if unit else ''}, max |diff| {r.max_abs_diff * scale:.2g}",
-                    transform=ax.transAxes, fontsize=6, va="top", ha="left", color="0.25")
+                    transform=ax.transAxes, fontsize=6, va="top", ha="left", color="0.2",
+                    bbox=dict(boxstyle="square,pad=0.15", fc="white", ec="none", alpha=0.75))
         for ax in axes[len(rows):]:
             ax.set_visible(False)
         axes[len(rows) - 1].tick_params(labelbottom=True)
