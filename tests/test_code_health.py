@@ -98,6 +98,8 @@ def test_the_dev_extra_holds_every_extra():
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
     dev = set(extras["dev"])
     for name, reqs in extras.items():
+        if name == "opensim":  # installed apart by the Makefile, best effort (it may not install)
+            continue
         assert set(reqs) <= dev, f"the dev extra lacks the {name!r} extra's {sorted(set(reqs) - dev)}"
     for tool in ("maturin", "pytest", "hypothesis", "ruff", "mypy"):
         assert any(r.split(">")[0].split("[")[0] == tool for r in dev), tool
