@@ -9,6 +9,8 @@ the derivative and the breakpoints the integrator must step onto are exact.
 * ``Signal.cubic(times, values)``: the natural cubic spline (second
   derivative zero at both ends) through the samples; C2 inside the span.
   Used for muscle-tendon lengths: its derivative is the ``mtu_speed``.
+  Its knots end no integration step (the spline is C2 there); those of
+  linear and step signals do.
 * ``Signal.steps(times, values)``: OpenSim ``ControlLinear`` with
   ``use_steps=true``: node ``i+1``'s value holds on ``(t_i, t_i+1]``, and
   node 0's value at ``t_0``.
@@ -27,6 +29,7 @@ import math
 
 import numpy as np
 
+from . import _core
 from ._numeric import real_array
 
 __all__ = ["Signal", "as_signal"]
@@ -118,34 +121,15 @@ def _check_pieces(name: str, t: np.ndarray, y: np.ndarray, coef: np.ndarray) -> 
 
 
 def _natural_cubic(t: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Coefficients (rows, K-1, 4) of the natural cubic spline through (t, y)."""
-    k = t.size
-    h = np.diff(t)
-    rows = y.shape[0]
-    m = np.zeros((rows, k))  # second derivatives at the knots, zero at both ends
-    if k > 2:
-        n = k - 2
-        diag = 2.0 * (h[:-1] + h[1:])
-        off = h[1:-1]
-        rhs = 6.0 * ((y[:, 2:] - y[:, 1:-1]) / h[1:] - (y[:, 1:-1] - y[:, :-2]) / h[:-1])
-        # Thomas algorithm (the system is symmetric and diagonally dominant)
-        c = np.zeros(n)
-        d = np.zeros((rows, n))
-        c[0] = off[0] / diag[0] if n > 1 else 0.0
-        d[:, 0] = rhs[:, 0] / diag[0]
-        for i in range(1, n):
-            den = diag[i] - off[i - 1] * c[i - 1]
-            c[i] = off[i] / den if i < n - 1 else 0.0
-            d[:, i] = (rhs[:, i] - off[i - 1] * d[:, i - 1]) / den
-        m[:, n] = d[:, n - 1]
-        for i in range(n - 2, -1, -1):
-            m[:, i + 1] = d[:, i] - c[i] * m[:, i + 2]
-    coef = np.empty((rows, k - 1, 4))
-    coef[:, :, 0] = y[:, :-1]
-    coef[:, :, 1] = (y[:, 1:] - y[:, :-1]) / h - h * (2.0 * m[:, :-1] + m[:, 1:]) / 6.0
-    coef[:, :, 2] = m[:, :-1] / 2.0
-    coef[:, :, 3] = (m[:, 1:] - m[:, :-1]) / (6.0 * h)
-    return coef
+    """Coefficients (rows, K-1, 4) of the natural cubic spline through (t, y).
+
+    The second derivatives at the knots (zero at both ends) solve a
+    tridiagonal system, by the Thomas algorithm in the core
+    (``thelen::signal::natural_cubic``, O(K) per row).
+    """
+    k, rows = t.size, y.shape[0]
+    flat = _core.natural_cubic(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(y, dtype=np.float64).reshape(-1), rows)
+    return flat.reshape(rows, k - 1, 4)
 
 
 class Signal:

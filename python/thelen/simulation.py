@@ -38,7 +38,7 @@ SIM_OUTPUTS_OF: dict[str, tuple[str, ...]] = {"opensim2": SIM_OUTPUTS, "opensim4
 #: excitation as given and clamps the activation inside the model.
 _EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-math.inf, math.inf)}
 
-_KIND = {"constant": 0, "linear": 1, "cubic": 1, "steps": 2}
+_KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}  # the core's signal::Kind
 _MAX_STEPS = 2**63 - 1
 
 

@@ -423,6 +423,30 @@ fn force_velocity_inverse<'py>(
     )
 }
 
+/// The natural cubic splines through `(times, values[r])` for each row r
+/// (`values`: rows * K, flat): coefficients (rows * (K - 1) * 4, flat), as
+/// `thelen::signal::natural_cubic` computes them (O(K) per row).
+#[pyfunction]
+fn natural_cubic<'py>(py: Python<'py>, times: Arr<'py>, values: Arr<'py>, rows: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let t = slice(&times, "times")?;
+    let y = slice(&values, "values")?;
+    let k = t.len();
+    if k < 2 || y.len() != rows * k {
+        return Err(PyValueError::new_err(format!("natural_cubic: {} values for {rows} rows of {k} knots (K >= 2)", y.len())));
+    }
+    let out = empty1(py, rows * (k - 1) * 4)?;
+    {
+        let mut w = out.readwrite();
+        let o = w.as_slice_mut().expect("fresh array");
+        py.detach(|| {
+            for (r, row) in o.chunks_exact_mut(4 * (k - 1)).enumerate() {
+                thelen::signal::natural_cubic_into(t, &y[r * k..(r + 1) * k], row);
+            }
+        });
+    }
+    Ok(out)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUTS", thelen::OUTPUTS.to_vec())?;
@@ -439,6 +463,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium_opensim, m)?)?;
+    m.add_function(wrap_pyfunction!(natural_cubic, m)?)?;
     m.add("SIM_OUTPUTS", batch::sim_outputs::<thelen::Muscle>())?;
     m.add("MAX_THREADS", max_threads())?;
     m.add(
@@ -449,7 +474,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// A signal from Python: (kind, times, coef (rows * pieces * 4, flat), rows, initial (rows)).
-/// kind: 0 constant, 1 continuous, 2 steps.
+/// kind: 0 constant, 1 continuous (linear), 2 steps, 3 smooth (natural cubic spline).
 type PySignal<'py> = (u8, Arr<'py>, Arr<'py>, usize, Arr<'py>);
 
 struct SignalData<'a> {
@@ -466,6 +491,7 @@ fn signal_data<'a>(s: &'a PySignal<'_>, name: &str) -> PyResult<SignalData<'a>> 
         0 => Kind::Constant,
         1 => Kind::Continuous,
         2 => Kind::Steps,
+        3 => Kind::Smooth,
         k => {
             return Err(PyValueError::new_err(format!(
                 "{name}: unknown signal kind {k}"
@@ -576,6 +602,7 @@ fn simulate<'py>(
                     h_max,
                     max_steps,
                     events,
+                    h_init: 0.0,
                 },
             })
             .collect();

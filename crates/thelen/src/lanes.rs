@@ -168,35 +168,75 @@ pub struct Rates<const L: usize> {
 }
 
 /// One polynomial piece of an input signal per lane, evaluated as
-/// `signal::Signal::value_in` / `derivative_in` do (same operations).
-#[derive(Debug, Clone, Copy)]
-pub struct PieceLanes<const L: usize> {
+/// `signal::Signal::value_in` / `derivative_in` do (same operations). A lane
+/// on a smooth spline (`signal::Kind::Smooth`, whose knots end no step)
+/// looks its piece up at each evaluation: the piece `Signal::piece_at`
+/// gives, found from the last one in O(1) as time moves on.
+#[derive(Debug, Clone)]
+pub struct PieceLanes<'a, const L: usize> {
     /// The piece's start time (`s = t - t0`), and whether the signal is
     /// constant (`s = 0`).
     t0: [f64; L],
     constant: [bool; L],
     c: [[f64; L]; 4],
+    /// The lanes on a smooth spline, and whether there are any.
+    smooth: [Option<Spline<'a>>; L],
+    any_smooth: bool,
 }
 
-impl<const L: usize> Default for PieceLanes<L> {
+/// A smooth spline's knots and pieces, and the piece of the last evaluation.
+#[derive(Debug, Clone)]
+struct Spline<'a> {
+    times: &'a [f64],
+    coef: &'a [[f64; 4]],
+    last: std::cell::Cell<usize>,
+}
+
+impl Spline<'_> {
+    /// `Signal::piece_at(t)`: the last piece or the next one when it holds t, else a search.
+    #[inline]
+    fn piece(&self, t: f64) -> usize {
+        let (n, k) = (self.coef.len(), self.last.get());
+        let holds = |k: usize| (k == 0 || self.times[k] < t) && (k + 1 == n || t <= self.times[k + 1]);
+        let k = if holds(k) {
+            k
+        } else if k + 1 < n && holds(k + 1) {
+            k + 1
+        } else {
+            self.times.partition_point(|&x| x < t).saturating_sub(1).min(n - 1)
+        };
+        self.last.set(k);
+        k
+    }
+}
+
+impl<const L: usize> Default for PieceLanes<'_, L> {
     fn default() -> Self {
         PieceLanes {
             t0: [0.0; L],
             constant: [true; L],
             c: [[0.0; L]; 4],
+            smooth: std::array::from_fn(|_| None),
+            any_smooth: false,
         }
     }
 }
 
-impl<const L: usize> PieceLanes<L> {
-    /// Lane `i` gets piece `k` of `sig`.
-    pub fn set(&mut self, i: usize, sig: &crate::signal::Signal, k: usize) {
+impl<'a, const L: usize> PieceLanes<'a, L> {
+    /// Lane `i` gets piece `k` of `sig` (a smooth spline: the whole spline, from piece `k`).
+    pub fn set(&mut self, i: usize, sig: &crate::signal::Signal<'a>, k: usize) {
         let constant = sig.kind == crate::signal::Kind::Constant;
         self.constant[i] = constant;
         self.t0[i] = if constant { 0.0 } else { sig.times[k] };
         for j in 0..4 {
             self.c[j][i] = sig.coef[k][j];
         }
+        self.smooth[i] = (sig.kind == crate::signal::Kind::Smooth).then(|| Spline {
+            times: sig.times,
+            coef: sig.coef,
+            last: std::cell::Cell::new(k),
+        });
+        self.any_smooth = self.smooth.iter().any(Option::is_some);
     }
 
     /// Lane `i` gets the constant `v`.
@@ -207,19 +247,34 @@ impl<const L: usize> PieceLanes<L> {
         for j in 1..4 {
             self.c[j][i] = 0.0;
         }
+        if self.smooth[i].take().is_some() {
+            self.any_smooth = self.smooth.iter().any(Option::is_some);
+        }
     }
 
     /// Value and derivative of every lane's piece at `t`.
     #[inline(always)]
     pub fn eval(&self, t: &[f64; L]) -> ([f64; L], [f64; L]) {
+        let (mut t0, mut cs) = (self.t0, self.c);
+        if self.any_smooth {
+            for i in 0..L {
+                if let Some(sp) = &self.smooth[i] {
+                    let k = sp.piece(t[i]);
+                    t0[i] = sp.times[k];
+                    for j in 0..4 {
+                        cs[j][i] = sp.coef[k][j];
+                    }
+                }
+            }
+        }
         let (mut v, mut dv) = ([0.0; L], [0.0; L]);
         for i in 0..L {
             let s = if self.constant[i] {
                 0.0
             } else {
-                t[i] - self.t0[i]
+                t[i] - t0[i]
             };
-            let c = [self.c[0][i], self.c[1][i], self.c[2][i], self.c[3][i]];
+            let c = [cs[0][i], cs[1][i], cs[2][i], cs[3][i]];
             v[i] = c[0] + s * (c[1] + s * (c[2] + s * c[3]));
             dv[i] = c[1] + s * (2.0 * c[2] + s * 3.0 * c[3]);
         }

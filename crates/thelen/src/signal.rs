@@ -7,8 +7,12 @@
 //! convention of OpenSim's `ControlLinear` with `use_steps` (the value of
 //! node k+1 holds on `(t_k, t_k+1]`). For continuous signals the choice of
 //! side at a knot only matters for the derivative (the left one is used).
-//! An integrator evaluates a signal on one open interval between knots at a
-//! time, with the piece fixed for the whole interval (`Signal::piece_in`).
+//! An integrator evaluates a linear or step signal on one open interval
+//! between knots at a time, with the piece fixed for the whole interval
+//! (`Signal::piece_in`): their knots end its steps. A natural cubic spline
+//! ([`Kind::Smooth`]) is C2 at its knots, which the error control does not
+//! need to see: its knots end no step, and the piece is looked up at each
+//! evaluation (`lanes::PieceLanes`).
 
 /// How a signal behaves between and at its knots.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -19,6 +23,9 @@ pub enum Kind {
     Continuous,
     /// Piecewise constant, jumping at the knots (OpenSim `use_steps`).
     Steps,
+    /// A natural cubic spline: continuous with two continuous derivatives
+    /// at the knots, which therefore end no integration step.
+    Smooth,
 }
 
 /// A borrowed piecewise polynomial: `times` (K knots, or none for a
@@ -56,6 +63,16 @@ impl<'a> Signal<'a> {
     /// The knots, where the signal (steps) or a derivative may jump.
     pub fn knots(&self) -> &'a [f64] {
         self.times
+    }
+
+    /// The knots that must end an integration step: those of linear and
+    /// step signals, none of a smooth spline's (C2 there).
+    pub fn step_ends(&self) -> &'a [f64] {
+        if self.kind == Kind::Smooth {
+            &[]
+        } else {
+            self.times
+        }
     }
 
     /// The piece holding time `t`: `(t_k, t_k+1]` is piece k; t_0 is piece 0.
@@ -131,5 +148,52 @@ impl<'a> Signal<'a> {
             self.value_in(k, t)
         };
         (v, self.derivative_in(k, t))
+    }
+}
+
+/// The coefficients of the natural cubic spline through `(times, values)`
+/// (K knots, K >= 2), one `[c0, c1, c2, c3]` per piece in powers of
+/// `t - t_k`: the second derivatives `m` at the knots, zero at both ends,
+/// solve the symmetric, diagonally dominant tridiagonal system
+/// `h_{i-1} m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_i m_{i+1} = 6 (d_i - d_{i-1})`
+/// (d_i the slope of interval i) by the Thomas algorithm, O(K).
+pub fn natural_cubic(times: &[f64], values: &[f64]) -> Vec<[f64; 4]> {
+    let mut flat = vec![0.0; 4 * times.len().saturating_sub(1)];
+    natural_cubic_into(times, values, &mut flat);
+    flat.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()
+}
+
+/// [`natural_cubic`] into `out` (`4 (K - 1)` values, piece after piece).
+pub fn natural_cubic_into(times: &[f64], values: &[f64], out: &mut [f64]) {
+    let k = times.len();
+    assert!(k >= 2 && values.len() == k && out.len() == 4 * (k - 1), "natural_cubic: K >= 2 knots, K values, 4 (K - 1) outputs");
+    let h: Vec<f64> = (0..k - 1).map(|i| times[i + 1] - times[i]).collect();
+    let mut m = vec![0.0; k];
+    if k > 2 {
+        let n = k - 2;
+        // forward sweep: c (the super-diagonal over the pivot) and d (the right-hand side)
+        let mut c = vec![0.0; n];
+        let mut d = vec![0.0; n];
+        let diag = |i: usize| 2.0 * (h[i] + h[i + 1]);
+        let off = |i: usize| h[i + 1];
+        let rhs = |i: usize| 6.0 * ((values[i + 2] - values[i + 1]) / h[i + 1] - (values[i + 1] - values[i]) / h[i]);
+        c[0] = if n > 1 { off(0) / diag(0) } else { 0.0 };
+        d[0] = rhs(0) / diag(0);
+        for i in 1..n {
+            let den = diag(i) - off(i - 1) * c[i - 1];
+            c[i] = if i < n - 1 { off(i) / den } else { 0.0 };
+            d[i] = (rhs(i) - off(i - 1) * d[i - 1]) / den;
+        }
+        // back substitution
+        m[n] = d[n - 1];
+        for i in (0..n.saturating_sub(1)).rev() {
+            m[i + 1] = d[i] - c[i] * m[i + 2];
+        }
+    }
+    for (i, o) in out.chunks_exact_mut(4).enumerate() {
+        o[0] = values[i];
+        o[1] = (values[i + 1] - values[i]) / h[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
+        o[2] = m[i] / 2.0;
+        o[3] = (m[i + 1] - m[i]) / (6.0 * h[i]);
     }
 }

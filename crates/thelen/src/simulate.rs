@@ -8,9 +8,12 @@
 //! computed in `batch` by `Formulation::evaluate_integrated` (or
 //! `evaluate_light`), which also checks each state against the domain.
 //!
-//! * The integration runs knot to knot: every knot of either input signal
-//!   ends a segment exactly, so a step never straddles a jump of the
-//!   excitation or of a derivative of the muscle-tendon length.
+//! * The integration runs knot to knot: every knot of a linear or step
+//!   input ends a segment exactly, so a step never straddles a jump of the
+//!   excitation or of the muscle-tendon speed. A natural cubic spline's
+//!   knots end no segment: it is C2 there (its third derivative jumps, which
+//!   the error control handles like any other variation), and its piece is
+//!   looked up at each evaluation (`lanes::PieceLanes`).
 //! * The model's own kinks are located as events. The curves are only
 //!   piecewise smooth in the state: the inverse force-velocity changes its
 //!   formula at F^CE = 0, at F^CE = Fa (where the fiber velocity changes
@@ -73,6 +76,9 @@ pub struct Options {
     pub max_steps: u64,
     /// Locate the model's kinks as events (on by default).
     pub events: bool,
+    /// The first step size tried, s (0: the automatic choice), e.g. the
+    /// `Stats::h_next` of a simulation this one continues.
+    pub h_init: f64,
 }
 
 impl Default for Options {
@@ -83,6 +89,7 @@ impl Default for Options {
             h_max: f64::INFINITY,
             max_steps: 1_000_000,
             events: true,
+            h_init: 0.0,
         }
     }
 }
@@ -95,6 +102,9 @@ pub struct Stats {
     pub n_fev: u64,
     pub n_events: u64,
     pub n_segments: u64,
+    /// The step size the integrator would have tried next, s (to continue
+    /// from the end state with `Options::h_init`).
+    pub h_next: f64,
 }
 
 /// The result of one simulation: the states at the output times (NaN after a failure).
@@ -415,8 +425,8 @@ fn simulate_lanes<M: Formulation, const L: usize, F: FnMut(usize, Solution)>(
 /// The stages' right-hand side: every lane's inputs, then [`MuscleLanes::rates`].
 struct StageRhs<'r, M: Formulation, const L: usize> {
     ml: &'r M::Lanes<L>,
-    ul: &'r PieceLanes<L>,
-    ll: &'r PieceLanes<L>,
+    ul: &'r PieceLanes<'r, L>,
+    ll: &'r PieceLanes<'r, L>,
     /// The switching functions of the last evaluation (the last stage: the step's end).
     g: [[f64; L]; NSWITCH],
     /// The muscle-tendon lengths of the last evaluation (for a domain error's message).
@@ -461,7 +471,7 @@ fn domain_error(y: &[f64; 2], lmt: f64) -> ThelenError {
 /// [`simulate_many`]): knot-to-knot segments, events, outputs.
 struct Run<'a, M: Formulation> {
     job: usize,
-    alone: Alone<M>,
+    alone: Alone<'a, M>,
     /// The pieces changed since the lockstep driver last copied them.
     pieces_changed: bool,
     exc: Signal<'a>,
@@ -494,14 +504,14 @@ struct Run<'a, M: Formulation> {
 
 /// One muscle evaluated alone, outside the lockstep stages (segment starts,
 /// event location), with the same arithmetic as a lane of them.
-struct Alone<M: Formulation> {
+struct Alone<'a, M: Formulation> {
     m: M::Lanes<1>,
     /// The current knot segment's input pieces.
-    u: PieceLanes<1>,
-    l: PieceLanes<1>,
+    u: PieceLanes<'a, 1>,
+    l: PieceLanes<'a, 1>,
 }
 
-impl<M: Formulation> Alone<M> {
+impl<M: Formulation> Alone<'_, M> {
     /// The derivatives and switching functions at (s, y).
     fn rates(&self, s: f64, y: &[f64; 2]) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
         let (u, _) = self.u.eval(&[s]);
@@ -554,6 +564,7 @@ impl<'a, M: Formulation> Run<'a, M> {
         let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
         solver.h_max = opts.h_max;
         solver.max_steps = opts.max_steps;
+        solver.h_init = opts.h_init;
         let mut knots = Vec::new();
         let (mut t, mut done) = (f64::NAN, true);
         // a fiber started below its floor starts at it (it would rest there
@@ -567,9 +578,9 @@ impl<'a, M: Formulation> Run<'a, M> {
             sol.fiber_length[0] = initial[1];
             knots = inputs
                 .excitation
-                .knots()
+                .step_ends()
                 .iter()
-                .chain(inputs.mtu_length.knots().iter())
+                .chain(inputs.mtu_length.step_ends().iter())
                 .copied()
                 .filter(|&t| t > t_start && t < t_end)
                 .collect();
@@ -628,6 +639,7 @@ impl<'a, M: Formulation> Run<'a, M> {
     fn finish(&mut self) {
         let (sol, solver) = (&mut self.track.sol, &self.solver);
         finish_stats(sol, solver);
+        sol.stats.h_next = self.h_next;
         self.done = true;
     }
 
@@ -758,7 +770,7 @@ impl Track {
     /// An accepted step: events (a kink inside it stops the step there), outputs.
     fn on_step<M: Formulation>(
         &mut self,
-        alone: &Alone<M>,
+        alone: &Alone<'_, M>,
         t_out: &[f64],
         events: bool,
         floor: f64,
