@@ -8,13 +8,14 @@ J Biomech Eng 125:70-77.
 
 from __future__ import annotations
 
-from .errors import EquilibriumError, FileFormatError, SimulationError, ThelenError, UnknownMuscleError
+from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, ThelenError, UnknownMuscleError
 from .params import DEFAULTS, DEFAULTS_OPENSIM4, FIELDS, FIELDS_OPENSIM4, FORMULATIONS, BaseParams, MuscleParams, MuscleParams4, params_class
 from .signal import Signal
 from . import curves, io, reference
 from ._core import MAX_THREADS
 from .model import OUTPUTS, OUTPUTS_OPENSIM4, Evaluation, derivatives, evaluate
 from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equilibrium_fiber_length, simulate
+from .muscles import Muscles
 
 __all__ = [
     "MuscleParams",
@@ -37,11 +38,13 @@ __all__ = [
     "SIM_OUTPUTS",
     "SIM_OUTPUTS_OPENSIM4",
     "equilibrium_fiber_length",
+    "Muscles",
     "curves",
     "io",
     "reference",
     "MAX_THREADS",
     "ThelenError",
+    "InputError",
     "EquilibriumError",
     "SimulationError",
     "FileFormatError",

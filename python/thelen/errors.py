@@ -3,11 +3,15 @@ RuntimeError (a computation that could not be completed)."""
 
 from __future__ import annotations
 
-__all__ = ["ThelenError", "EquilibriumError", "SimulationError", "FileFormatError", "UnknownMuscleError"]
+__all__ = ["ThelenError", "InputError", "EquilibriumError", "SimulationError", "FileFormatError", "UnknownMuscleError"]
 
 
 class ThelenError(Exception):
     """Base class of thelen's own exceptions."""
+
+
+class InputError(ThelenError, ValueError):
+    """A parameter, state or input outside its valid range (``field``, ``value``, ``index`` say which)."""
 
 
 class EquilibriumError(ThelenError, ValueError):

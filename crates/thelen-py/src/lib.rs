@@ -14,6 +14,8 @@ use thelen::batch::{self, Cancel, Column, ParamColumns, StateColumns};
 use thelen::curves;
 use thelen::{Formulation, ThelenError};
 
+mod stepper;
+
 /// Run `$body` with `$M` the formulation named `$name` ("opensim2" / "opensim4").
 macro_rules! with_formulation {
     ($name:expr, $M:ident => $body:expr) => {
@@ -464,6 +466,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium_opensim, m)?)?;
     m.add_function(wrap_pyfunction!(natural_cubic, m)?)?;
+    m.add_class::<stepper::Stepper>()?;
     m.add("SIM_OUTPUTS", batch::sim_outputs::<thelen::Muscle>())?;
     m.add("MAX_THREADS", max_threads())?;
     m.add(

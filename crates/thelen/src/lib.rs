@@ -25,6 +25,7 @@ pub mod opensim4;
 pub mod params;
 pub mod signal;
 pub mod simulate;
+pub mod stepper;
 
 pub use error::ThelenError;
 pub use formulation::{Formulation, LaneKernel};

@@ -1,0 +1,291 @@
+//! `_core.Stepper`: the co-simulation stepper (`thelen::stepper::Muscles`)
+//! of either formulation, behind `thelen.Muscles`.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyFloat};
+use thelen::batch::{self, Column, ParamColumns};
+use thelen::simulate::{Options, Stats};
+use thelen::stepper::{Muscles, StepError};
+use thelen::{Formulation, ThelenError};
+
+use crate::{column, param_columns, run, Arr};
+
+#[derive(Clone)]
+enum Any {
+    O2(Muscles<thelen::Muscle>),
+    O4(Muscles<thelen::opensim4::Muscle>),
+}
+
+/// Calls `$body` with `$m` the stepper of either formulation and `$M` its type.
+macro_rules! each {
+    ($s:expr, $m:ident, $M:ident => $body:expr) => {
+        match $s {
+            Any::O2($m) => {
+                #[allow(dead_code)]
+                type $M = thelen::Muscle;
+                $body
+            }
+            Any::O4($m) => {
+                #[allow(dead_code)]
+                type $M = thelen::opensim4::Muscle;
+                $body
+            }
+        }
+    };
+}
+
+/// An input of a step: a float, or a float64 array of one value per muscle.
+enum Input<'py> {
+    Scalar([f64; 1]),
+    Array(PyReadonlyArray1<'py, f64>),
+}
+
+impl Input<'_> {
+    fn column(&self, name: &str) -> PyResult<Column<'_>> {
+        match self {
+            Input::Scalar(v) => Ok(Column(&v[..])),
+            Input::Array(a) => a
+                .as_slice()
+                .map(Column)
+                .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array"))),
+        }
+    }
+}
+
+fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Input<'py>> {
+    if let Ok(f) = obj.cast::<PyFloat>() {
+        return Ok(Input::Scalar([f.value()]));
+    }
+    if let Ok(a) = obj.cast::<PyArray1<f64>>() {
+        if a.is_c_contiguous() {
+            return Ok(Input::Array(a.readonly()));
+        }
+    }
+    // anything else array-like (ints, lists, 0-d arrays, other dtypes), through NumPy
+    let np = py.import("numpy")?;
+    let arr = np
+        .call_method1("asarray", (obj, "float64"))
+        .map_err(|_| PyValueError::new_err(format!("{name}: expected a real number or an array of real numbers")))?;
+    let arr = np.call_method1("ascontiguousarray", (arr,))?;
+    let ndim: usize = arr.getattr("ndim")?.extract()?;
+    match ndim {
+        0 => Ok(Input::Scalar([arr.call_method0("item")?.extract()?])),
+        1 => Ok(Input::Array(arr.cast_into::<PyArray1<f64>>()?.readonly())),
+        _ => Err(PyValueError::new_err(format!("{name}: expected a scalar or one value per muscle, got {ndim} dimensions"))),
+    }
+}
+
+/// A step's failure as thelen's exceptions: ValueError for a bad call or
+/// input, `thelen.errors.SimulationError` for an integration that failed,
+/// KeyboardInterrupt when interrupted; `index` (the muscle), `field`,
+/// `value` and `t` as attributes.
+fn step_error(py: Python<'_>, (i, e): StepError) -> PyErr {
+    let who = i.map(|i| format!("muscle {i}: ")).unwrap_or_default();
+    let (class, field, value, t) = match &e {
+        ThelenError::Interrupted => return PyKeyboardInterrupt::new_err("interrupted"),
+        ThelenError::InvalidInput { field, value, .. } | ThelenError::InvalidParam { field, value, .. } => {
+            ("InputError", Some(*field), Some(*value), None)
+        }
+        ThelenError::Integration { t, .. } => ("SimulationError", None, None, Some(*t)),
+        ThelenError::NoEquilibrium { .. } => ("EquilibriumError", None, None, None),
+    };
+    let message = format!("{who}{e}");
+    let made = (|| -> PyResult<PyErr> {
+        let errors = py.import("thelen.errors")?;
+        let exc = errors.getattr(class)?.call1((message.clone(),))?;
+        exc.setattr("index", i)?;
+        exc.setattr("field", field)?;
+        exc.setattr("value", value)?;
+        exc.setattr("t", t)?;
+        Ok(PyErr::from_value(exc))
+    })();
+    made.unwrap_or_else(|_| PyValueError::new_err(message))
+}
+
+/// N muscles advanced one step at a time (see `thelen.Muscles`).
+#[pyclass(module = "thelen._core")]
+#[derive(Clone)]
+pub struct Stepper {
+    inner: Any,
+    /// The quantities a step returns (indices into the formulation's simulation outputs).
+    outputs: Vec<usize>,
+    threads: Option<usize>,
+    last: Stats,
+}
+
+#[pymethods]
+impl Stepper {
+    #[new]
+    #[pyo3(signature = (formulation, params, n, activation, fiber_length, time, rtol, atol_activation, atol_fiber_length, h_max, max_steps, events, outputs, threads=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        formulation: &str,
+        params: Vec<Arr<'_>>,
+        n: usize,
+        activation: Arr<'_>,
+        fiber_length: Arr<'_>,
+        time: f64,
+        rtol: f64,
+        atol_activation: f64,
+        atol_fiber_length: Arr<'_>,
+        h_max: f64,
+        max_steps: u64,
+        events: bool,
+        outputs: Vec<usize>,
+        threads: Option<usize>,
+    ) -> PyResult<Self> {
+        let a = column(&activation, "activation", n)?;
+        let l = column(&fiber_length, "fiber_length", n)?;
+        let atol_l = column(&atol_fiber_length, "atol", n)?;
+        let options: Vec<Options> = (0..n)
+            .map(|i| Options { rtol, atol: [atol_activation, atol_l.at(i)], h_max, max_steps, events, h_init: 0.0 })
+            .collect();
+        let state: Vec<[f64; 2]> = (0..n).map(|i| [a.at(i), l.at(i)]).collect();
+        fn make<M: Formulation>(params: &[Arr<'_>], n: usize, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64, outputs: &[usize]) -> PyResult<Result<Muscles<M>, StepError>> {
+            let cols = param_columns::<M>(params, n)?;
+            let pc = ParamColumns(&cols);
+            let mut cache = None;
+            let muscles = (0..n).map(|i| pc.muscle_at::<M>(i, &mut cache)).collect();
+            let nq = batch::sim_quantities::<M>();
+            if let Some(&q) = outputs.iter().find(|&&q| q >= nq) {
+                return Err(PyValueError::new_err(format!("outputs: index {q} is not below {nq}")));
+            }
+            Ok(Muscles::new(muscles, options, state, time))
+        }
+        let inner = match formulation {
+            "opensim2" => make::<thelen::Muscle>(&params, n, options, state, time, &outputs)?.map(Any::O2),
+            "opensim4" => make::<thelen::opensim4::Muscle>(&params, n, options, state, time, &outputs)?.map(Any::O4),
+            other => return Err(PyValueError::new_err(format!("unknown formulation {other:?}: expected 'opensim2' or 'opensim4'"))),
+        }
+        .map_err(|e| step_error(py, e))?;
+        Ok(Stepper { inner, outputs, threads, last: Stats::default() })
+    }
+
+    /// Advance by `dt`; the outputs at the new time, (N,) for one quantity, else (Q, N).
+    #[pyo3(signature = (dt, excitation, mtu_length, mtu_speed, out=None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        dt: f64,
+        excitation: &Bound<'py, PyAny>,
+        mtu_length: &Bound<'py, PyAny>,
+        mtu_speed: &Bound<'py, PyAny>,
+        out: Option<Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = each!(&self.inner, m, M => m.len());
+        let q = self.outputs.len();
+        let (u, l, v) = (input(py, excitation, "excitation")?, input(py, mtu_length, "mtu_length")?, input(py, mtu_speed, "mtu_speed")?);
+        let (u, l, v) = (u.column("excitation")?, l.column("mtu_length")?, v.column("mtu_speed")?);
+        let out = match out {
+            Some(o) => {
+                let shape: Vec<usize> = o.getattr("shape")?.extract().map_err(|_| PyValueError::new_err("out: expected a float64 array"))?;
+                let want: Vec<usize> = if q == 1 { vec![n] } else { vec![q, n] };
+                let ok_type = if q == 1 { o.cast::<PyArray1<f64>>().is_ok() } else { o.cast::<PyArray2<f64>>().is_ok() };
+                if !ok_type || shape != want {
+                    return Err(PyValueError::new_err(format!("out: expected a float64 array of shape {want:?}, got {} of shape {shape:?}", o.get_type().name()?)));
+                }
+                o
+            }
+            None if q == 1 => crate::empty1(py, n)?.into_any(),
+            None => crate::empty(py, q, n)?.into_any(),
+        };
+        let outputs = &self.outputs;
+        let threads = self.threads;
+        let inner = &mut self.inner;
+        let result = {
+            let mut w = if q == 1 {
+                let a = out.cast::<PyArray1<f64>>()?;
+                let w = a.try_readwrite().map_err(|_| PyValueError::new_err("out: not writeable"))?;
+                Writer::One(w)
+            } else {
+                let a = out.cast::<PyArray2<f64>>()?;
+                let w = a.try_readwrite().map_err(|_| PyValueError::new_err("out: not writeable"))?;
+                Writer::Two(w)
+            };
+            let flat = w.slice().ok_or_else(|| PyValueError::new_err("out: expected a C-contiguous array"))?;
+            let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
+            let serial = batch::simulate_is_serial(n);
+            run(py, threads, (false, serial), |c| each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, c)))?
+        };
+        self.last = result.map_err(|e| step_error(py, e))?;
+        Ok(out)
+    }
+
+    /// Set every state (activation, fiber length: one value or one per muscle) and the time.
+    fn set_state(&mut self, py: Python<'_>, activation: Arr<'_>, fiber_length: Arr<'_>, time: f64) -> PyResult<()> {
+        let n = each!(&self.inner, m, M => m.len());
+        let a = column(&activation, "activation", n)?;
+        let l = column(&fiber_length, "fiber_length", n)?;
+        let state = (0..n).map(|i| [a.at(i), l.at(i)]).collect();
+        each!(&mut self.inner, m, M => m.set_state(state, time)).map_err(|e| step_error(py, e))
+    }
+
+    #[getter]
+    fn activation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = each!(&self.inner, m, M => m.state().iter().map(|y| y[0]).collect());
+        PyArray1::from_vec(py, v)
+    }
+
+    #[getter]
+    fn fiber_length<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let v: Vec<f64> = each!(&self.inner, m, M => m.state().iter().map(|y| y[1]).collect());
+        PyArray1::from_vec(py, v)
+    }
+
+    /// Each muscle's next step size, s (0: chosen automatically).
+    #[getter]
+    fn h_next<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, each!(&self.inner, m, M => m.h_next()))
+    }
+
+    fn set_h_next(&mut self, py: Python<'_>, h: Arr<'_>) -> PyResult<()> {
+        let h = crate::slice(&h, "h_next")?;
+        each!(&mut self.inner, m, M => m.set_h_next(h)).map_err(|e| step_error(py, e))
+    }
+
+    /// An independent copy (states, time, step sizes, failure).
+    fn copy(&self) -> Self {
+        self.clone()
+    }
+
+    #[getter]
+    fn time(&self) -> f64 {
+        each!(&self.inner, m, M => m.time())
+    }
+
+    /// The failure that stopped the stepping (a message), or None.
+    #[getter]
+    fn failure(&self) -> Option<String> {
+        each!(&self.inner, m, M => m.failure().map(|(i, e)| match i { Some(i) => format!("muscle {i}: {e}"), None => e.to_string() }))
+    }
+
+    /// The work of the last step, summed over the muscles.
+    #[getter]
+    fn last_stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let s = &self.last;
+        d.set_item("n_accepted", s.n_accepted)?;
+        d.set_item("n_rejected", s.n_rejected)?;
+        d.set_item("n_fev", s.n_fev)?;
+        d.set_item("n_events", s.n_events)?;
+        d.set_item("n_segments", s.n_segments)?;
+        Ok(d)
+    }
+}
+
+enum Writer<'py> {
+    One(numpy::PyReadwriteArray1<'py, f64>),
+    Two(numpy::PyReadwriteArray2<'py, f64>),
+}
+
+impl Writer<'_> {
+    fn slice(&mut self) -> Option<&mut [f64]> {
+        match self {
+            Writer::One(w) => w.as_slice_mut().ok(),
+            Writer::Two(w) => w.as_slice_mut().ok(),
+        }
+    }
+}
