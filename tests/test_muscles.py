@@ -56,7 +56,7 @@ def test_outputs_into_out_without_allocation():
     one = thelen.Muscles(SETS["opensim4"], activation=0.1, mtu_length=LMT0)
     o1 = np.empty(3)
     assert one.step(1e-3, 0.5, LMT0, 0.0, out=o1) is o1
-    with pytest.raises(ValueError, match="out: expected a float64 array of shape"):
+    with pytest.raises(ValueError, match="out: expected a writeable, C-contiguous float64 array of shape"):
         one.step(1e-3, 0.5, LMT0, 0.0, out=np.empty(4))
 
 

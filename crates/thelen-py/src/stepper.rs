@@ -1,7 +1,7 @@
 //! `_core.Stepper`: the co-simulation stepper (`thelen::stepper::Muscles`)
 //! of either formulation, behind `thelen.Muscles`.
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyFloat};
@@ -39,15 +39,16 @@ macro_rules! each {
 /// An input of a step: a float, or a float64 array of one value per muscle.
 enum Input<'py> {
     Scalar([f64; 1]),
-    Array(PyReadonlyArray1<'py, f64>),
+    Array(Bound<'py, PyArray1<f64>>),
 }
 
 impl Input<'_> {
     fn column(&self, name: &str) -> PyResult<Column<'_>> {
         match self {
             Input::Scalar(v) => Ok(Column(&v[..])),
-            Input::Array(a) => a
-                .as_slice()
+            // SAFETY: a C-contiguous array (checked in `input`), only read while the step
+            // runs; the step writes only `out`, which is none of the inputs (checked in `step`).
+            Input::Array(a) => unsafe { a.as_slice() }
                 .map(Column)
                 .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array"))),
         }
@@ -60,7 +61,7 @@ fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<
     }
     if let Ok(a) = obj.cast::<PyArray1<f64>>() {
         if a.is_c_contiguous() {
-            return Ok(Input::Array(a.readonly()));
+            return Ok(Input::Array(a.clone()));
         }
     }
     // anything else array-like (ints, lists, 0-d arrays, other dtypes), through NumPy
@@ -72,7 +73,7 @@ fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<
     let ndim: usize = arr.getattr("ndim")?.extract()?;
     match ndim {
         0 => Ok(Input::Scalar([arr.call_method0("item")?.extract()?])),
-        1 => Ok(Input::Array(arr.cast_into::<PyArray1<f64>>()?.readonly())),
+        1 => Ok(Input::Array(arr.cast_into::<PyArray1<f64>>()?)),
         _ => Err(PyValueError::new_err(format!("{name}: expected a scalar or one value per muscle, got {ndim} dimensions"))),
     }
 }
@@ -102,6 +103,11 @@ fn step_error(py: Python<'_>, (i, e): StepError) -> PyErr {
         Ok(PyErr::from_value(exc))
     })();
     made.unwrap_or_else(|_| PyValueError::new_err(message))
+}
+
+fn writeable(a: &Bound<'_, numpy::PyArrayDyn<f64>>) -> bool {
+    // SAFETY: reads the flags of a live array object.
+    unsafe { (*a.as_array_ptr()).fields.flags & numpy::npyffi::flags::NPY_ARRAY_WRITEABLE != 0 }
 }
 
 /// N muscles advanced one step at a time (see `thelen.Muscles`).
@@ -179,13 +185,21 @@ impl Stepper {
         let q = self.outputs.len();
         let (u, l, v) = (input(py, excitation, "excitation")?, input(py, mtu_length, "mtu_length")?, input(py, mtu_speed, "mtu_speed")?);
         let (u, l, v) = (u.column("excitation")?, l.column("mtu_length")?, v.column("mtu_speed")?);
+        if let Some(o) = &out {
+            if [excitation, mtu_length, mtu_speed].iter().any(|x| x.is(o)) {
+                return Err(PyValueError::new_err("out: must not be one of the inputs"));
+            }
+        }
+        let want: &[usize] = if q == 1 { &[n][..] } else { &[q, n][..] };
         let out = match out {
             Some(o) => {
-                let shape: Vec<usize> = o.getattr("shape")?.extract().map_err(|_| PyValueError::new_err("out: expected a float64 array"))?;
-                let want: Vec<usize> = if q == 1 { vec![n] } else { vec![q, n] };
-                let ok_type = if q == 1 { o.cast::<PyArray1<f64>>().is_ok() } else { o.cast::<PyArray2<f64>>().is_ok() };
-                if !ok_type || shape != want {
-                    return Err(PyValueError::new_err(format!("out: expected a float64 array of shape {want:?}, got {} of shape {shape:?}", o.get_type().name()?)));
+                let ok = o.cast::<numpy::PyArrayDyn<f64>>().is_ok_and(|a| a.shape() == want && a.is_c_contiguous() && writeable(a));
+                if !ok {
+                    let shape = o.getattr("shape").map(|s| s.to_string()).unwrap_or_else(|_| "none".into());
+                    return Err(PyValueError::new_err(format!(
+                        "out: expected a writeable, C-contiguous float64 array of shape {want:?}, got {} of shape {shape}",
+                        o.get_type().name()?
+                    )));
                 }
                 o
             }
@@ -195,19 +209,17 @@ impl Stepper {
         let outputs = &self.outputs;
         let threads = self.threads;
         let inner = &mut self.inner;
-        let result = {
-            let mut w = if q == 1 {
-                let a = out.cast::<PyArray1<f64>>()?;
-                let w = a.try_readwrite().map_err(|_| PyValueError::new_err("out: not writeable"))?;
-                Writer::One(w)
-            } else {
-                let a = out.cast::<PyArray2<f64>>()?;
-                let w = a.try_readwrite().map_err(|_| PyValueError::new_err("out: not writeable"))?;
-                Writer::Two(w)
-            };
-            let flat = w.slice().ok_or_else(|| PyValueError::new_err("out: expected a C-contiguous array"))?;
-            let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
-            let serial = batch::simulate_is_serial(n);
+        let arr = out.cast::<numpy::PyArrayDyn<f64>>()?;
+        // SAFETY: checked C-contiguous and writeable above; nothing else holds a
+        // Rust view of it, and the interpreter is held while a small step runs
+        // (a large one releases it, as NumPy's own functions do).
+        let flat = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
+        let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
+        let serial = batch::simulate_is_serial(n);
+        let result = if serial && threads.is_none_or(|k| k >= 1) && n <= 8 {
+            // a few muscles: microseconds of work, done here without releasing the interpreter
+            each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, &batch::NEVER))
+        } else {
             run(py, threads, (false, serial), |c| each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, c)))?
         };
         self.last = result.map_err(|e| step_error(py, e))?;
@@ -273,19 +285,5 @@ impl Stepper {
         d.set_item("n_events", s.n_events)?;
         d.set_item("n_segments", s.n_segments)?;
         Ok(d)
-    }
-}
-
-enum Writer<'py> {
-    One(numpy::PyReadwriteArray1<'py, f64>),
-    Two(numpy::PyReadwriteArray2<'py, f64>),
-}
-
-impl Writer<'_> {
-    fn slice(&mut self) -> Option<&mut [f64]> {
-        match self {
-            Writer::One(w) => w.as_slice_mut().ok(),
-            Writer::Two(w) => w.as_slice_mut().ok(),
-        }
     }
 }
