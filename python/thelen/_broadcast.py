@@ -66,6 +66,22 @@ def param_columns(params: BaseParams, shape: tuple[int, ...]) -> list[np.ndarray
     return cols
 
 
+_VECTORS: dict[int, tuple[BaseParams, np.ndarray]] = {}
+
+
+def param_vector(params: BaseParams) -> np.ndarray:
+    """The fields of one muscle (scalar parameters) as one (F,) array in field order (cached)."""
+    hit = _VECTORS.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit[1]
+    vals = params._values
+    vec = np.array([float(vals[k]) for k in params.FIELDS])
+    if len(_VECTORS) > 256:
+        _VECTORS.clear()
+    _VECTORS[id(params)] = (params, vec)
+    return vec
+
+
 #: The most worker threads a call may ask for (4 per core; thread pools are
 #: built once per count and reused).
 from ._core import MAX_THREADS  # noqa: E402
@@ -124,6 +140,8 @@ def check_result_size(n_values: int, what: str) -> None:
     MAX_RESULT_BYTES or 3/4 of the address-space limit, before any work
     (an allocation that fails anyway later is NumPy's MemoryError)."""
     need = 8 * n_values
+    if need < 1 << 26:  # under 64 MiB: no limit a running interpreter lives under is that tight
+        return
     limit = min(MAX_RESULT_BYTES, 0.75 * _address_space_limit())
     if need > limit:
         raise MemoryError(

@@ -7,6 +7,7 @@ transcription of docs/model.md that they are tested against.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Iterator
 
 import math
@@ -14,7 +15,8 @@ import math
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, state_error
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, param_vector, state_error
+from .params import BaseParams
 
 __all__ = ["evaluate", "derivatives", "Evaluation", "Quantities", "OUTPUTS", "OUTPUTS_OPENSIM4"]
 
@@ -65,6 +67,35 @@ _UNITS = {
     "at_minimum_length": "(1 = yes)",
     "fiber_clamped": "(1 = yes)",
 }
+
+
+class Rows(Mapping):
+    """Named quantities as the rows of one (Q, n) array, each viewed in
+    ``shape`` when first read (a result of many quantities costs one array,
+    not one per quantity)."""
+
+    __slots__ = ("_index", "_rows", "_shape", "_seen")
+
+    def __init__(self, names: tuple[str, ...] | dict[str, int], rows: np.ndarray, shape: tuple[int, ...]) -> None:
+        self._index = names if isinstance(names, dict) else {k: i for i, k in enumerate(names)}
+        self._rows = rows
+        self._shape = shape
+        self._seen: dict[str, np.ndarray] = {}
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        v = self._seen.get(name)
+        if v is None:
+            v = self._seen[name] = self._rows[self._index[name]].reshape(self._shape)
+        return v
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._index
 
 
 class Quantities:
@@ -133,7 +164,7 @@ class Evaluation(Quantities):
 
     __slots__ = ("shape",)
 
-    def __init__(self, data: dict[str, np.ndarray], shape: tuple[int, ...]) -> None:
+    def __init__(self, data: Mapping[str, np.ndarray], shape: tuple[int, ...]) -> None:
         self._data = data
         self.shape = shape
 
@@ -148,6 +179,14 @@ class Evaluation(Quantities):
             return "Evaluation(\n" + "\n".join(rows) + "\n)"
         return f"Evaluation(shape={self.shape}, quantities: {', '.join(self._data)})"
 
+
+#: Each formulation's quantities by row of the core's outputs, with and without the
+#: activation rate (which needs an excitation).
+_INDEX = {
+    (f, with_rate): {k: i for i, k in enumerate(names) if with_rate or k != "activation_rate"}
+    for f, names in OUTPUTS_OF.items()
+    for with_rate in (True, False)
+}
 
 #: What each state argument must be, for the messages of a wrong type (the ranges are the core's checks).
 _EXPECTED = {
@@ -209,6 +248,18 @@ def evaluate(
     ValueError
         An input outside its domain, naming the input, the value and the index.
     """
+    if (
+        isinstance(params, BaseParams) and not params.shape and type(activation) is float and type(fiber_length) is float
+        and type(mtu_length) is float and (excitation is None or type(excitation) is float)
+        and (type(mtu_speed) is float or (type(mtu_speed) is int and mtu_speed == 0)) and threads is None
+    ):
+        # the lean path of one state of one muscle: the same computation, no broadcasting
+        try:
+            rows = _core.evaluate_one(params.formulation, param_vector(params), activation, fiber_length, mtu_length,
+                                      excitation, float(mtu_speed))
+        except ValueError as exc:
+            raise state_error(exc, ()) from None
+        return Evaluation(Rows(_INDEX[params.formulation, excitation is not None], rows, ()), ())
     params = as_params(params)
     states = _states(("excitation",), activation=activation, fiber_length=fiber_length, mtu_length=mtu_length, excitation=excitation, mtu_speed=mtu_speed)
     shape = broadcast_shape(states, params)
@@ -233,10 +284,7 @@ def evaluate(
         )
     except ValueError as exc:
         raise state_error(exc, shape) from None
-    data = {k: v.reshape(shape) for k, v in zip(outputs, outs)}
-    if excitation is None:
-        del data["activation_rate"]
-    return Evaluation(data, shape)
+    return Evaluation(Rows(_INDEX[params.formulation, excitation is not None], outs, shape), shape)
 
 
 def derivatives(

@@ -22,8 +22,8 @@ from . import _core
 from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, state_error
 from .errors import EquilibriumError, SimulationError
 from ._numeric import shown_value
-from .model import Quantities
-from .signal import Signal, as_signal
+from .model import Quantities, Rows
+from .signal import Signal, _plain, as_signal
 
 __all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4"]
 
@@ -32,13 +32,18 @@ SIM_OUTPUTS: tuple[str, ...] = tuple(_core.SIM_OUTPUTS)
 #: The quantities of a SimulationResult of ``"opensim4"`` muscles.
 SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = tuple(_core.SIM_OUTPUTS_OPENSIM4)
 SIM_OUTPUTS_OF: dict[str, tuple[str, ...]] = {"opensim2": SIM_OUTPUTS, "opensim4": SIM_OUTPUTS_OPENSIM4}
+_SIM_INDEX = {f: {k: i for i, k in enumerate(names)} for f, names in SIM_OUTPUTS_OF.items()}
 
 #: The excitation's range, and the initial activation's, per formulation:
 #: the 2.x model takes u and a in [0, 1]; OpenSim 4.x's uses any finite
 #: excitation as given and clamps the activation inside the model.
 _EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-math.inf, math.inf)}
 
-_KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}  # the core's signal::Kind
+_KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}
+_EMPTY = np.zeros(0)
+_NAN1 = np.full(1, np.nan)
+_NAN1.flags.writeable = False
+_STATS_INDEX = {k: i for i, k in enumerate(("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments"))}  # the core's signal::Kind
 _MAX_STEPS = 2**63 - 1
 
 
@@ -181,6 +186,10 @@ class SimulationResult(Quantities):
 
 
 def _check_t(t: Any) -> np.ndarray:
+    if type(t) is np.ndarray and t.dtype == np.float64 and t.ndim == 1 and t.size >= 2 and t.flags.c_contiguous:
+        # the common case in three operations: increasing with finite ends is finite throughout
+        if (t[1:] > t[:-1]).all() and math.isfinite(t[0]) and math.isfinite(t[-1]):
+            return t
     t = as_float("t", t)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"t: output times must be a 1-D array of at least 2 times, got shape {t.shape}")
@@ -232,8 +241,16 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
         )
 
 
-def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
-    """Check a signal against the output times and its physical range; pack it for the core."""
+def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
+    """Check a signal (or a plain number: a constant) against the output times and its physical range; pack it for the core."""
+    if type(sig) is not Signal:
+        v = float(sig)
+        if not (v >= lo and (hi is None or v <= hi)):
+            rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
+            raise ValueError(f"{name}: values must be {rng}, got {np.float64(v)!r} at index ()")
+        coef = np.zeros(4)
+        coef[0] = v
+        return (0, _EMPTY, coef, 1, coef[:1])
     a, b = sig.span
     if t[0] < a or t[-1] > b:
         raise ValueError(f"{name}: output times [{t[0]!r}, {t[-1]!r}] are outside the signal's span [{a!r}, {b!r}]")
@@ -339,13 +356,16 @@ def simulate(
     if len(params.shape) > 1:
         raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {params.shape}")
     t = _check_t(t)
-    exc = as_signal(excitation, t, "excitation", kind="linear")
-    mtu = as_signal(mtu_length, t, "mtu_length", kind="linear")
-    counts = {c for c in (params.shape[0] if params.shape else None, exc.coef.shape[0] if exc.n_muscles else None, mtu.coef.shape[0] if mtu.n_muscles else None) if c is not None}
+    u_lo, u_hi = _EXCITATION_RANGE[params.formulation]
+    plain = lambda x: _plain(x) and math.isfinite(x)  # noqa: E731  (a constant: packed directly)
+    exc = excitation if plain(excitation) else as_signal(excitation, t, "excitation", kind="linear")
+    mtu = mtu_length if plain(mtu_length) else as_signal(mtu_length, t, "mtu_length", kind="linear")
+    rows_of = lambda sig: None if type(sig) is not Signal or not sig.n_muscles else sig.coef.shape[0]  # noqa: E731
+    counts = {c for c in (params.shape[0] if params.shape else None, rows_of(exc), rows_of(mtu)) if c is not None}
     if len(counts) > 1:
         raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
     n = counts.pop() if counts else 1
-    single = not params.shape and exc.n_muscles is None and mtu.n_muscles is None
+    single = not params.shape and rows_of(exc) is None and rows_of(mtu) is None
     if names is not None and len(names) != n:
         raise ValueError(f"names: {len(names)} names for {n} muscles")
     if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
@@ -364,13 +384,12 @@ def simulate(
         raise ValueError(f"events must be True or False, got {shown_value(events)} ({type(events).__name__})")
     if on_failure not in ("raise", "return"):
         raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
-    u_lo, u_hi = _EXCITATION_RANGE[params.formulation]
     exc_arg = _signal_arg(exc, "excitation", t, n, u_lo, u_hi)
     mtu_arg = _signal_arg(mtu, "mtu_length", t, n, 1e-300, None)
 
     def initial(x, name, lo, hi):
         if x is None:
-            return np.full(1, np.nan)
+            return _NAN1
         if type(x) is float or (type(x) is int and -(2**1000) < x < 2**1000):  # the common case, without NumPy's checks (errors: below)
             xf = float(x)
             if math.isfinite(xf) and xf >= lo and (hi is None or xf <= hi) and not (name == "initial_fiber_length" and xf <= 0):
@@ -391,10 +410,11 @@ def simulate(
     l0 = initial(initial_fiber_length, "initial_fiber_length", 0.0, None)
     pshape = (n,) if params.shape else ()
     pcols = param_columns(params, pshape)
-    atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), pshape)
+    l_opt = params._values["optimal_fiber_length"]
+    atol_l = np.array([atol * float(l_opt)]) if not pshape else column(np.asarray(atol * l_opt), pshape)
     all_outputs = SIM_OUTPUTS_OF[params.formulation]
     if outputs is None:
-        sim_outputs, wanted = all_outputs, None
+        sim_outputs, wanted = _SIM_INDEX[params.formulation], None
     else:
         if isinstance(outputs, str):
             outputs = [outputs]
@@ -402,7 +422,7 @@ def simulate(
         if unknown:
             raise ValueError(f"outputs: {unknown} are not quantities of a {params.formulation} simulation; they are {', '.join(all_outputs)}")
         keep = {"activation", "fiber_length", *outputs}
-        sim_outputs = tuple(k for k in all_outputs if k in keep)
+        sim_outputs = {k: i for i, k in enumerate(k for k in all_outputs if k in keep)}
         wanted = [all_outputs.index(k) for k in sim_outputs]
     check_result_size(len(sim_outputs) * n * t.size, f"simulate ({n} muscles x {t.size} output times)")
     outs, stats, status = _core.simulate(
@@ -411,11 +431,9 @@ def simulate(
         wanted,
     )
     tn = t.size
-    data = {k: (v.reshape(tn) if single else v.reshape(n, tn)) for k, v in zip(sim_outputs, outs)}
+    data = Rows(sim_outputs, outs, (tn,) if single else (n, tn))
     st = np.asarray(stats, dtype=np.int64).reshape(n, 5)
-    keys = ("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments")
-    stats_d = {k: (st[0, i] if single else st[:, i]) for i, k in enumerate(keys)}
-    stats_d = {k: np.asarray(v) for k, v in stats_d.items()}
+    stats_d = Rows(_STATS_INDEX, st.T, () if single else (n,))
     status_s = []
     for i, s in enumerate(status):
         if s is None:

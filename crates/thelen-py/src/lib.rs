@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
@@ -35,10 +35,23 @@ macro_rules! with_formulation {
     };
 }
 
-type Arr<'py> = PyReadonlyArray1<'py, f64>;
+/// A 1-D float64 array argument, read in place. Not NumPy-borrow-tracked
+/// (that costs ~0.3 us per array, most of a small call): every array the
+/// core reads is an input it never writes, and what it writes is an array it
+/// allocated itself (or, for `Stepper.step`, an `out` checked to be none of
+/// the inputs).
+pub(crate) struct Arr<'py>(Bound<'py, PyArray1<f64>>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Arr<'py> {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        Ok(Arr(obj.cast::<PyArray1<f64>>()?.to_owned()))
+    }
+}
 
 fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
-    a.as_slice()
+    // SAFETY: a live array, only read while the call runs (see `Arr`)
+    unsafe { a.0.as_slice() }
         .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array")))
 }
 
@@ -266,6 +279,49 @@ fn evaluate<'py>(
     })
 }
 
+/// `evaluate` of one state of one muscle from plain numbers (`params`: the
+/// formulation's fields in order, one array): the lean path of a scalar
+/// call, the same computation (`batch::evaluate_many` of one entry), done
+/// without releasing the interpreter. Returns the (Q,) outputs.
+#[pyfunction]
+#[pyo3(signature = (formulation, params, activation, fiber_length, mtu_length, excitation, mtu_speed))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_one<'py>(
+    py: Python<'py>,
+    formulation: &str,
+    params: Arr<'py>,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    excitation: Option<f64>,
+    mtu_speed: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let p = slice(&params, "params")?;
+    let (a, l, lmt, v) = ([activation], [fiber_length], [mtu_length], [mtu_speed]);
+    let u = excitation.map(|u| [u]);
+    let states = StateColumns {
+        activation: Column(&a),
+        fiber_length: Column(&l),
+        mtu_length: Column(&lmt),
+        excitation: u.as_ref().map(|u| Column(&u[..])),
+        mtu_speed: Column(&v),
+    };
+    with_formulation!(formulation, M => {
+        if p.len() != M::FIELDS.len() {
+            return Err(PyValueError::new_err(format!("expected {} parameters, got {}", M::FIELDS.len(), p.len())));
+        }
+        let cols: Vec<Column> = (0..p.len()).map(|k| Column(&p[k..k + 1])).collect();
+        let out = empty1(py, M::OUTPUTS.len())?;
+        {
+            let mut w = out.readwrite();
+            let flat = w.as_slice_mut().expect("a fresh array");
+            let mut rows: Vec<&mut [f64]> = flat.chunks_mut(1).collect();
+            batch::evaluate_many::<M>(&ParamColumns(&cols), &states, 1, &mut rows, &batch::NEVER).map_err(batch_error)?;
+        }
+        Ok(out)
+    })
+}
+
 #[pyfunction]
 #[pyo3(signature = (formulation, params, excitation, activation, fiber_length, mtu_length, mtu_speed, n, threads=None))]
 #[allow(clippy::too_many_arguments)]
@@ -456,6 +512,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUTS_OPENSIM4", thelen::opensim4::OUTPUTS.to_vec())?;
     m.add("FIELDS_OPENSIM4", thelen::opensim4::FIELDS.to_vec())?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_one, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;
     m.add_function(wrap_pyfunction!(passive_force_length, m)?)?;
