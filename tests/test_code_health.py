@@ -78,7 +78,7 @@ def test_the_version_is_written_once():
 # --- the stub of thelen._core --------------------------------------------------
 def test_the_stub_covers_every_export_of_the_core():
     stub = ast.parse((PKG / "_core.pyi").read_text())
-    declared = {n.name for n in stub.body if isinstance(n, ast.FunctionDef)}
+    declared = {n.name for n in stub.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
     declared |= {n.target.id for n in stub.body if isinstance(n, ast.AnnAssign) and isinstance(n.target, ast.Name)}
     exported = {k for k in dir(_core) if not k.startswith("_") or k == "__version__"}
     assert exported - declared == set(), "exports of thelen._core missing from _core.pyi"

@@ -16,7 +16,7 @@ from .errors import ThelenError
 _Array = NDArray[np.float64]
 #: (name, symbol, unit, description, default, (lo, lo_open, hi, hi_open, expected))
 _ParamRow = tuple[str, str, str, str, float, tuple[float, bool, float, bool, str]]
-#: (kind: 0 constant, 1 continuous, 2 steps; times; coefficients (rows * pieces * 4, flat); rows; initial values (rows))
+#: (kind: 0 constant, 1 linear, 2 steps, 3 natural cubic spline; times; coefficients (rows * pieces * 4, flat); rows; initial values (rows))
 _Signal = tuple[int, _Array, _Array, int, _Array]
 
 __version__: str
@@ -132,3 +132,53 @@ def equilibrium_opensim(
 ) -> _Array:
     """OpenSim 4.6's initial fiber equilibrium (opensim4) of ``n`` states: rows fiber length, status
     (0 converged, 1 at the minimum length, 2 failed), iterations; shape (3, n)."""
+
+def evaluate_one(
+    formulation: str,
+    params: _Array,
+    activation: float,
+    fiber_length: float,
+    mtu_length: float,
+    excitation: Optional[float],
+    mtu_speed: float,
+) -> _Array:
+    """``evaluate`` of one state of one muscle from plain numbers (``params``: every field, in order): shape (Q,)."""
+
+def natural_cubic(times: _Array, values: _Array, rows: int) -> _Array:
+    """The natural cubic splines through (times, values[r]) (values: rows * K, flat): coefficients, rows * (K - 1) * 4, flat."""
+
+class Stepper:
+    """N muscles of one formulation advanced one step at a time (behind ``thelen.Muscles``)."""
+
+    activation: _Array
+    fiber_length: _Array
+    h_next: _Array
+    time: float
+    failure: Optional[str]
+    last_stats: dict[str, int]
+
+    def __init__(
+        self,
+        formulation: str,
+        params: Sequence[_Array],
+        n: int,
+        activation: _Array,
+        fiber_length: _Array,
+        time: float,
+        rtol: float,
+        atol_activation: float,
+        atol_fiber_length: _Array,
+        h_max: float,
+        max_steps: int,
+        events: bool,
+        outputs: Sequence[int],
+        threads: Optional[int] = None,
+    ) -> None: ...
+    def step(self, dt: float, excitation: object, mtu_length: object, mtu_speed: object, out: Optional[_Array] = None) -> _Array:
+        """Advance by ``dt``; the outputs at the new time, (N,) for one quantity, else (Q, N)."""
+    def set_state(self, activation: _Array, fiber_length: _Array, time: float) -> None:
+        """Set every state and the time (a fresh start)."""
+    def set_h_next(self, h: _Array) -> None:
+        """Set each muscle's next step size."""
+    def copy(self) -> "Stepper":
+        """An independent copy (states, time, step sizes, failure)."""
