@@ -83,12 +83,14 @@ def test_os2x_trial_matches_the_published_states(tmp_path):
 
 
 def test_os2x_trial_is_insensitive_to_the_tolerance(tmp_path):
-    """The match is the model's, not the integrator's: rtol 1e-6 and 1e-10 agree far inside the tolerances."""
+    """The match is the model's, not the integrator's: rtol 1e-7 and 1e-10 agree far inside the tolerances
+    (at rtol 1e-6, since cubic knots no longer end steps, the fiber lengths differ by up to 1.1e-6 m:
+    still inside FIBER_TOL, not far inside)."""
     args = (TRIAL / "leg6dof9musc_adjustedMass.osim", TRIAL / "leg6dof9musc_added_mass_controls.xml",
             TRIAL / "leg6dof9musc_added_mass_CMC_MuscleTendonLength_opensim46.sto", TRIAL / "leg6dof9musc_added_mass_states.sto")
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    _, coarse, _ = replay(tmp_path / "a", *args, "--rtol", "1e-6")
+    _, coarse, _ = replay(tmp_path / "a", *args, "--rtol", "1e-7")
     _, fine, _ = replay(tmp_path / "b", *args, "--rtol", "1e-10")
     for j, label in enumerate(coarse.labels):
         if label.endswith("/activation"):

@@ -201,10 +201,11 @@ def test_4x_trial_with_the_plain_spline(tmp_path):
 
 
 def test_4x_trial_is_insensitive_to_the_tolerance(tmp_path):
-    """The agreement is the model's, not the integrator's: rtol 1e-6 and 1e-10 agree far inside it."""
+    """The agreement is the model's, not the integrator's: rtol 1e-7 and 1e-10 agree far inside it
+    (at rtol 1e-6, since cubic knots no longer end steps, the fiber lengths differ by up to 2.4e-7 m)."""
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    _, coarse, _ = replay(tmp_path / "a", "leg6dof9musc_os4x", "--rtol", "1e-6", "-q")
+    _, coarse, _ = replay(tmp_path / "a", "leg6dof9musc_os4x", "--rtol", "1e-7", "-q")
     _, fine, _ = replay(tmp_path / "b", "leg6dof9musc_os4x", "--rtol", "1e-10", "-q")
     for j, label in enumerate(coarse.labels):
         if label.endswith("/activation"):
