@@ -55,6 +55,7 @@ bench: setup
 	$(PY) benchmarks/bench_evaluate.py --rust
 	$(PY) benchmarks/bench_simulate.py
 	$(PY) benchmarks/bench_opensim4.py
+	$(PY) benchmarks/bench_calls.py
 
 clean:
 	rm -rf $(VENV) target
