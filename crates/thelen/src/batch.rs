@@ -292,6 +292,20 @@ pub fn simulate_some<M: Formulation>(
     out: &mut [&mut [f64]],
     cancel: &Cancel,
 ) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
+    simulate_some_from(jobs, t_out, 0, wanted, out, cancel)
+}
+
+/// [`simulate_some`] that computes and writes the outputs from output time
+/// `first` on only (those before are left as they are): a continuation
+/// (`stepper`) that knows the states at its start already.
+pub fn simulate_some_from<M: Formulation>(
+    jobs: &[Job<M>],
+    t_out: &[f64],
+    first: usize,
+    wanted: &[usize],
+    out: &mut [&mut [f64]],
+    cancel: &Cancel,
+) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
     let nt = t_out.len();
     let nq = M::OUTPUTS.len();
     let ns = SIM_STATES_AND_INPUTS.len();
@@ -313,7 +327,7 @@ pub fn simulate_some<M: Formulation>(
         let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
-        for j in 0..nt {
+        for j in first..nt {
             let t = t_out[j];
             let [a, lm] = m.reported_state([sol.activation[j], sol.fiber_length[j]]);
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)

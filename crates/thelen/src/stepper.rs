@@ -180,11 +180,11 @@ impl<M: Formulation> Muscles<M> {
                 options: Options { h_init: self.h_next[i], ..self.options[i] },
             })
             .collect();
-        // the states (always), then what was asked for, at both ends of the step
+        // the states (always), then what was asked for, at the step's end
         let all: Vec<usize> = [0, 1].iter().chain(wanted.iter()).copied().collect();
         let mut bufs: Vec<Vec<f64>> = all.iter().map(|_| vec![0.0; 2 * n]).collect();
         let mut views: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
-        let results = batch::simulate_some(&jobs, &times, &all, &mut views, cancel);
+        let results = batch::simulate_some_from(&jobs, &times, 1, &all, &mut views, cancel);
         if let Some((i, (_, Err(e)))) = results.iter().enumerate().find(|(_, r)| r.1.is_err()) {
             if *e != ThelenError::Interrupted {
                 self.failed = Some((Some(i), e.clone()));
