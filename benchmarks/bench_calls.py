@@ -33,7 +33,7 @@ import numpy as np
 from _setup import ROOT  # noqa: F401  (puts python/ on sys.path)
 
 import thelen  # noqa: E402
-from thelen import _core, simulation  # noqa: E402
+from thelen import simulation  # noqa: E402
 from thelen.io import read_osim  # noqa: E402
 
 SOLEUS = thelen.MuscleParams(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,
@@ -60,15 +60,15 @@ def part1(args):
     for k in (1_001, 10_001) + (() if args.quick else (100_001,)):
         kn = np.linspace(0.0, 1.0, k)
         y = 0.295 + 0.01 * np.sin(2 * np.pi * kn)
-        ts = best(lambda: thelen.Signal.cubic(kn, y), args.repeat)
+        ts = best(lambda kn=kn, y=y: thelen.Signal.cubic(kn, y), args.repeat)
         lmt = thelen.Signal.cubic(kn, y)
-        now = best(lambda: thelen.simulate(SOLEUS, t, u, lmt), args.repeat)
+        now = best(lambda lmt=lmt: thelen.simulate(SOLEUS, t, u, lmt), args.repeat)
         r = thelen.simulate(SOLEUS, t, u, lmt)
         # the baseline: the same pieces, every knot a step end (kind 1, as every cubic was)
         forced = thelen.Signal("cubic", lmt.times, lmt.values, lmt.coef)
         packed = simulation._signal_arg(forced, "mtu_length", t, 1, 1e-300, None)
         forced._packed = (("mtu_length", 1e-300, None), (1,) + packed[1:])
-        then = best(lambda: thelen.simulate(SOLEUS, t, u, forced), max(1, args.repeat // 2))
+        then = best(lambda forced=forced: thelen.simulate(SOLEUS, t, u, forced), max(1, args.repeat // 2))
         rf = thelen.simulate(SOLEUS, t, u, forced)
         rows.append((k, now, int(r.stats["n_fev"])))
         print(f"{k:8d} {ts * 1e3:7.2f}ms {now * 1e3:8.2f}ms {int(r.stats['n_fev']):8d} | {then * 1e3:10.2f}ms "

@@ -77,8 +77,8 @@ def bench_case(label, params, st, n_ref, n_osim, repeat, ncpu, rows):
     times = {}
     # -- the core ------------------------------------------------------------
     for th in (1, ncpu):
-        times[f"derivatives, threads={th}"] = best_of(lambda: thelen.derivatives(params, u, a, lm, lmt, v, threads=th), repeat) / n
-        times[f"evaluate, threads={th}"] = best_of(lambda: thelen.evaluate(params, a, lm, lmt, u, v, threads=th), repeat) / n
+        times[f"derivatives, threads={th}"] = best_of(lambda th=th: thelen.derivatives(params, u, a, lm, lmt, v, threads=th), repeat) / n
+        times[f"evaluate, threads={th}"] = best_of(lambda th=th: thelen.evaluate(params, a, lm, lmt, u, v, threads=th), repeat) / n
     # -- the NumPy reference -------------------------------------------------
     pr = take(params, n_ref)
     ra = [sub(x, n_ref) for x in (a, lm, lmt, u, v)]

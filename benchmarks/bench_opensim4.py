@@ -84,10 +84,10 @@ def part1(args):
     ok2 = thelen.reference.evaluate(p2, a2, lm2, lmt2, u2)["tendon_length"] >= 0
     rows = {}
     for th in (1, NCPU):
-        rows[f"opensim4 derivatives, threads={th}"] = best_of(lambda: thelen.derivatives(p4, u, a, lm, lmt, v, threads=th), args.repeat)[0] / n
+        rows[f"opensim4 derivatives, threads={th}"] = best_of(lambda th=th: thelen.derivatives(p4, u, a, lm, lmt, v, threads=th), args.repeat)[0] / n
         k2 = int(ok2.sum())
         rows[f"opensim2 derivatives, threads={th}"] = best_of(
-            lambda: thelen.derivatives(p2, u2[ok2], a2[ok2], lm2[ok2], lmt2[ok2], v[ok2], threads=th), args.repeat)[0] / k2
+            lambda th=th: thelen.derivatives(p2, u2[ok2], a2[ok2], lm2[ok2], lmt2[ok2], v[ok2], threads=th), args.repeat)[0] / k2
     osim = None
     if H4.AVAILABLE:
         m = H4.OsimMuscle4(p4.as_dict())

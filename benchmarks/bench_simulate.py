@@ -488,7 +488,7 @@ def part3(args, summary):
             te = np.max(np.array(t_err[rt]), axis=0)
             print(f"  thelen rtol {rt:g}: lM {te[0]:.2e} l0, FT {te[1]:.2e} of peak")
         print(f"\n{'thelen run (1,000 muscles)':40s} {'time':>11s} {'OpenSim(1e-8)/this':>19s} {'errors <= OpenSim':>18s}")
-        for (rt, th), (tm, r) in results.items():
+        for (rt, th), (tm, _r) in results.items():
             te = np.max(np.array(t_err[rt]), axis=0)
             ok = te[0] <= oe[0] and te[1] <= oe[1]
             print(f"{f'rtol {rt:g}, threads={th}':40s} {fmt_t(tm):>11s} {to_n / tm:19.0f} {'yes' if ok else 'no':>18s}")

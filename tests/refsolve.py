@@ -31,7 +31,7 @@ def reference_solution(params, t_out, excitation: thelen.Signal, mtu: thelen.Sig
         # a step excitation is constant on (ta, tb): its value inside
         u_const = float(excitation(mid)) if excitation.kind in ("steps", "constant") else None
 
-        def rhs(t, yy):
+        def rhs(t, yy, u_const=u_const):
             u = u_const if u_const is not None else float(excitation(t))
             with np.errstate(invalid="ignore", divide="ignore"):  # trial stages far outside the trajectory
                 da, dl = derivatives(u, yy[0], yy[1], float(mtu(t)), float(mtu.derivative(t)))

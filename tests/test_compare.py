@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import thelen
 from thelen.cli import main
-from thelen.compare import Comparison, compare, parse_label, traces, unit_of
+from thelen.compare import Comparison, compare, parse_label, unit_of
 from thelen.errors import FileFormatError
 from thelen.io import StoTable, read_sto, write_sto
 from thelen.simulation import SimulationResult

@@ -25,7 +25,7 @@ def test_activation_rate_needs_excitation():
     e = thelen.evaluate(P, 0.5, 0.05, 0.30)
     assert "activation_rate" not in e
     with pytest.raises(AttributeError, match="needs an excitation"):
-        e.activation_rate
+        _ = e.activation_rate
 
 
 def test_shapes_broadcast():

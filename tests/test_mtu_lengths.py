@@ -25,7 +25,7 @@ from click.testing import CliRunner
 
 from thelen.cli import main
 from thelen.errors import FileFormatError, UnknownMuscleError
-from thelen.io import StoTable, read_sto, write_sto
+from thelen.io import StoTable, read_sto
 
 DATA = Path(__file__).resolve().parent / "data"
 OS4 = DATA / "leg6dof9musc_os4x"

@@ -151,7 +151,7 @@ def test_validate_accepts_edges(field, value):
 @needs_opensim
 @pytest.mark.parametrize("field,value,rule", OPENSIM_RULES)
 def test_opensim_refuses_the_same(field, value, rule):
-    with pytest.raises(Exception):
+    with pytest.raises(RuntimeError):  # OpenSim's exceptions arrive through SWIG as RuntimeError
         H4.OsimMuscle4(dict(R.DEFAULTS, **{field: value}))
 
 

@@ -55,4 +55,4 @@ __all__ = [
 ]
 
 #: The version, written once: the crates' (Cargo.toml [workspace.package]), which maturin also gives the wheel.
-from ._core import __version__  # noqa: E402
+from ._core import __version__ as __version__  # noqa: E402  (re-exported)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
@@ -57,7 +57,7 @@ def _pyplot():
     return matplotlib
 
 
-def _figure(figsize, layout: str | None = "constrained"):
+def _figure(figsize, layout: Literal["constrained", "compressed", "tight"] | None = "constrained"):
     """A Figure not attached to pyplot (no GUI, no global state): Agg canvas."""
     _pyplot()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -473,7 +473,7 @@ def _simulation_grid(t, data, names, refs, title):
     colors = {"activation": "C0", "fiber_length": "C1", "tendon_force": "C2"}
     for i, (name, axes) in enumerate(zip(names, _cells(fig, n, 3, (t[0], t[-1])))):
         axes[0].plot(t, data["excitation"][i], color="0.55", lw=0.8, ls="--")
-        for ax, (q, label, scale) in zip(axes, _SIM_PANELS):
+        for ax, (q, _label, scale) in zip(axes, _SIM_PANELS):
             ax.plot(t, data[q][i] * scale, color=colors[q], lw=1.2)
             for rt, rv in _reference_lines(refs, name, q):
                 ax.plot(rt, rv * scale, color="k", lw=0.9, ls="--", alpha=0.85)

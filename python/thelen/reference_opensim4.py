@@ -23,6 +23,7 @@ are a plain dict of the 16 fields of :data:`DEFAULTS` (scalars or arrays).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -199,7 +200,7 @@ def _expm11(x: float) -> float:
         return math.inf
 
 
-_SCALAR = {}
+_SCALAR: dict[object, Callable[[float], float]] = {}
 
 
 def _vectorize(f):
@@ -284,7 +285,7 @@ def parallelogram_height(optimal_fiber_length, pennation_angle_at_optimal):
     return _a(optimal_fiber_length) * sin(pennation_angle_at_optimal)
 
 
-def minimum_fiber_length(optimal_fiber_length, pennation_angle_at_optimal, maximum_pennation_angle=math.acos(0.1)):
+def minimum_fiber_length(optimal_fiber_length, pennation_angle_at_optimal, maximum_pennation_angle=DEFAULTS["maximum_pennation_angle"]):
     """§3: l_min = h / sin(phi_max) if phi_max > SignificantReal, else 0.01 l_o.
 
     For an unpennated muscle (alpha_o = 0, h = 0) this is 0 in OpenSim 4.6,
@@ -299,7 +300,7 @@ def minimum_fiber_length(optimal_fiber_length, pennation_angle_at_optimal, maxim
 
 
 def pennation_angle(clamped_fiber_length, optimal_fiber_length, pennation_angle_at_optimal,
-                    maximum_pennation_angle=math.acos(0.1)):
+                    maximum_pennation_angle=DEFAULTS["maximum_pennation_angle"]):
     """§3: phi = 0 if alpha_o <= eps; asin(h/l) if l > l_min and h/l < sin(phi_max); phi_max otherwise."""
     lm = _a(clamped_fiber_length)
     a0 = _a(pennation_angle_at_optimal)
@@ -540,11 +541,11 @@ def _fiber_stiffness(clamped_activation, force_velocity, norm_fiber_length, para
 
 def _dcos_dl(fiber_length, height):
     """§5: d cos(phi)/dl = h^2 / (l^3 sqrt(1 - h^2/l^2))."""
-    l = _a(fiber_length)
+    lm = _a(fiber_length)
     h2 = height * height
-    l2 = l * l
+    l2 = lm * lm
     with np.errstate(divide="ignore", invalid="ignore"):
-        return h2 / (l2 * l * np.sqrt(1.0 - h2 / l2))
+        return h2 / (l2 * lm * np.sqrt(1.0 - h2 / l2))
 
 
 def _series_stiffness(k_fiber, k_tendon):
