@@ -18,27 +18,27 @@ LMT0 = np.array([0.30, 0.30, 0.18])
 def inputs(k=200, dt=1e-3):
     """Knot times, lengths (3, K+1) and excitations held on each step (3, K)."""
     t = np.arange(k + 1) * dt
-    l = LMT0[:, None] + 0.01 * np.sin(2 * np.pi * 3 * t + np.array([0.0, 1.0, 2.0])[:, None])
+    lmt = LMT0[:, None] + 0.01 * np.sin(2 * np.pi * 3 * t + np.array([0.0, 1.0, 2.0])[:, None])
     u = np.where((t[:-1] > 0.05) & (t[:-1] < 0.12), 0.9, 0.05) * np.ones((3, 1))
-    return t, l, u
+    return t, lmt, u
 
 
 @pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
 def test_steps_equal_simulate_on_the_same_piecewise_linear_inputs(formulation):
     p = SETS[formulation]
-    t, l, u = inputs()
+    t, lmt, u = inputs()
     dt = t[1] - t[0]
-    m = thelen.Muscles(p, activation=0.05, mtu_length=l[:, 0], rtol=1e-10, outputs=["tendon_force", "fiber_length"])
+    m = thelen.Muscles(p, activation=0.05, mtu_length=lmt[:, 0], rtol=1e-10, outputs=["tendon_force", "fiber_length"])
     l0 = m.fiber_length
     got = np.empty((2, 3, t.size - 1))
     fev = []
     for k in range(t.size - 1):
-        speed = (l[:, k + 1] - l[:, k]) / dt
-        got[:, :, k] = m.step(dt, u[:, k], l[:, k], speed)
+        speed = (lmt[:, k + 1] - lmt[:, k]) / dt
+        got[:, :, k] = m.step(dt, u[:, k], lmt[:, k], speed)
         fev.append(m.last_stats["n_fev"])
     # the same inputs as signals: the length linear through the knots, the excitation as steps
     exc = thelen.Signal.steps(t, np.concatenate([u[:, :1], u], axis=1))
-    r = thelen.simulate(p, t, exc, thelen.Signal.linear(t, l), initial_activation=0.05, initial_fiber_length=l0, rtol=1e-10)
+    r = thelen.simulate(p, t, exc, thelen.Signal.linear(t, lmt), initial_activation=0.05, initial_fiber_length=l0, rtol=1e-10)
     np.testing.assert_allclose(got[1], r.fiber_length[:, 1:], rtol=1e-9, atol=0)
     scale = np.abs(r.tendon_force).max(axis=1, keepdims=True)
     assert np.abs(got[0] - r.tendon_force[:, 1:]).max() / scale.max() < 1e-8
@@ -95,6 +95,20 @@ def test_one_muscle_and_scalars():
     assert f.shape == (1,) and f[0] > 0 and len(m) == 1
     f = m.step(1e-3, 1, 0.3, 0)  # ints go the slow way, the same meaning
     assert np.isfinite(f[0])
+
+
+@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+def test_mtu_speed_defaults_to_zero(formulation):
+    """``step(dt, excitation, mtu_length)``: the length held over the step, as ``mtu_speed=0``."""
+    m = thelen.Muscles(SETS[formulation], activation=0.05, mtu_length=LMT0, outputs=["tendon_force", "fiber_length"])
+    c = m.copy()
+    out = np.empty((2, 3))
+    for _ in range(5):
+        got = m.step(1e-3, 0.5, LMT0)
+        want = c.step(1e-3, 0.5, LMT0, 0.0)
+        assert np.array_equal(got, want)
+    assert m.step(1e-3, 0.5, LMT0, out=out) is out
+    assert np.array_equal(out, c.step(1e-3, 0.5, LMT0, 0.0))
 
 
 def test_bad_input_is_refused_and_a_failure_changes_nothing():

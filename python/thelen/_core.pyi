@@ -174,7 +174,7 @@ class Stepper:
         outputs: Sequence[int],
         threads: Optional[int] = None,
     ) -> None: ...
-    def step(self, dt: float, excitation: object, mtu_length: object, mtu_speed: object, out: Optional[_Array] = None) -> _Array:
+    def step(self, dt: float, excitation: object, mtu_length: object, mtu_speed: object = 0.0, out: Optional[_Array] = None) -> _Array:
         """Advance by ``dt``; the outputs at the new time, (N,) for one quantity, else (Q, N)."""
     def set_state(self, activation: _Array, fiber_length: _Array, time: float) -> None:
         """Set every state and the time (a fresh start)."""

@@ -27,9 +27,10 @@ why (its ``index``), and later steps are refused until ``set_state`` or
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Sequence, TypedDict
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import _core
 from ._broadcast import as_params, check_threads, column, param_columns
@@ -40,6 +41,17 @@ __all__ = ["Muscles"]
 #: The activation a set starts from when none is given (OpenSim 4.x's
 #: ``default_activation`` of a Thelen2003Muscle), at least opensim4's a_min.
 DEFAULT_ACTIVATION = 0.01
+
+
+class _Options(TypedDict):
+    """The stepping options, checked, as the core's ``Stepper`` takes them."""
+
+    rtol: float
+    atol: float
+    h_max: float
+    max_steps: int
+    events: bool
+    threads: int | None
 
 
 class Muscles:
@@ -124,8 +136,8 @@ class Muscles:
         self.params = params
         self.names = list(names) if names is not None else None
         self.outputs = tuple(outputs)
-        self._options = dict(rtol=float(rtol), atol=float(atol), h_max=h_max_f, max_steps=int(max_steps), events=bool(events),
-                             threads=check_threads(threads))
+        self._options = _Options(rtol=float(rtol), atol=float(atol), h_max=h_max_f, max_steps=int(max_steps), events=bool(events),
+                                 threads=check_threads(threads))
         self._mtu_length = mtu_length
         if activation is None:
             activation = DEFAULT_ACTIVATION
@@ -134,18 +146,20 @@ class Muscles:
         self._activation0 = activation
         self._time0 = float(time)
         a = self._column("activation", activation, n)
-        l = self._initial_fiber_length(a, fiber_length, mtu_length, n)
+        lm = self._initial_fiber_length(a, fiber_length, mtu_length, n)
         shape = (n,) if not self._single else ()
         o = self._options
         self._core = _core.Stepper(
-            params.formulation, param_columns(params, shape), n, a, l, float(time), o["rtol"], o["atol"],
+            params.formulation, param_columns(params, shape), n, a, lm, float(time), o["rtol"], o["atol"],
             column(np.asarray(o["atol"] * params._values["optimal_fiber_length"]), shape), o["h_max"], o["max_steps"],
             o["events"], [known.index(k) for k in self.outputs], o["threads"],
         )
-        self.step = self._core.step  # the lean path: straight to the core
+        # the lean path: the instance's step is the core's own (the method below documents it)
+        self.step = self._core.step  # type: ignore[method-assign]
 
     # -- stepping ------------------------------------------------------------------
-    def step(self, dt: float, excitation: Any, mtu_length: Any, mtu_speed: Any = 0.0, out: np.ndarray | None = None) -> np.ndarray:  # type: ignore[no-redef]
+    def step(self, dt: float, excitation: Any, mtu_length: Any, mtu_speed: Any = 0.0,
+             out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """Advance every muscle by ``dt`` (s) under the inputs at the current
         time (scalars, or one value per muscle); returns the ``outputs`` at
         the new time: shape (N,) for one quantity, (Q, N) for several, written
@@ -189,11 +203,11 @@ class Muscles:
         """New states (each default: unchanged) and time: a fresh start (step sizes chosen anew, a failure forgotten)."""
         n = len(self)
         a = self._core.activation if activation is None else self._column("activation", activation, n)
-        l = self._core.fiber_length if fiber_length is None else self._column("fiber_length", fiber_length, n)
+        lm = self._core.fiber_length if fiber_length is None else self._column("fiber_length", fiber_length, n)
         t = self._core.time if time is None else time
         if not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
             raise ValueError(f"time must be a finite number (s), got {t!r}")
-        self._core.set_state(a, l, float(t))
+        self._core.set_state(a, lm, float(t))
 
     def reset(self, mtu_length: Any = None, activation: Any = None, time: float | None = None) -> None:
         """Back to the isometric equilibrium at ``activation`` (default: the
@@ -204,15 +218,15 @@ class Muscles:
         mtu = self._mtu_length if mtu_length is None else mtu_length
         if mtu is None:
             raise ValueError("mtu_length: reset() needs the muscle-tendon length of the equilibrium (none was given to Muscles)")
-        l = self._initial_fiber_length(a, None, mtu, n)
-        self._core.set_state(a, l, self._time0 if time is None else float(time))
+        lm = self._initial_fiber_length(a, None, mtu, n)
+        self._core.set_state(a, lm, self._time0 if time is None else float(time))
 
     def copy(self) -> "Muscles":
         """An independent copy that continues exactly as this one would (states, time, step sizes, failure)."""
         new = object.__new__(Muscles)
         new.__dict__.update(self.__dict__)
         new._core = self._core.copy()
-        new.step = new._core.step
+        new.step = new._core.step  # type: ignore[method-assign]
         return new
 
     __copy__ = copy
@@ -228,18 +242,18 @@ class Muscles:
         return d
 
     def __setstate__(self, d: dict) -> None:
-        a, l, t, h = d.pop("_state")
+        a, lm, t, h = d.pop("_state")
         self.__dict__.update(d)
         params, n, shape = self.params, len(self), (() if self._single else self.params.shape)
         o = self._options
         known = SIM_OUTPUTS_OF[params.formulation]
         self._core = _core.Stepper(
-            params.formulation, param_columns(params, shape), n, a, l, float(t), o["rtol"], o["atol"],
+            params.formulation, param_columns(params, shape), n, a, lm, float(t), o["rtol"], o["atol"],
             column(np.asarray(o["atol"] * params._values["optimal_fiber_length"]), shape), o["h_max"], o["max_steps"],
             o["events"], [known.index(k) for k in self.outputs], o["threads"],
         )
         self._core.set_h_next(h)
-        self.step = self._core.step
+        self.step = self._core.step  # type: ignore[method-assign]
 
     def __repr__(self) -> str:
         return f"Muscles({len(self)} {self.formulation} muscle(s) at t = {self.time!r} s, outputs {list(self.outputs)})"

@@ -154,16 +154,19 @@ impl Stepper {
     }
 
     /// Advance by `dt`; the outputs at the new time, (N,) for one quantity, else (Q, N).
-    #[pyo3(signature = (dt, excitation, mtu_length, mtu_speed, out=None))]
+    /// `mtu_speed` defaults to 0 (a length held over the step), as `thelen.Muscles.step` documents.
+    #[pyo3(signature = (dt, excitation, mtu_length, mtu_speed=None, out=None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         dt: f64,
         excitation: &Bound<'py, PyAny>,
         mtu_length: &Bound<'py, PyAny>,
-        mtu_speed: &Bound<'py, PyAny>,
+        mtu_speed: Option<&Bound<'py, PyAny>>,
         out: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let zero = PyFloat::new(py, 0.0).into_any();
+        let mtu_speed = mtu_speed.unwrap_or(&zero);
         let n = each!(&self.inner, m, M => m.len());
         let q = self.outputs.len();
         let (u, l, v) = (input(py, excitation, "excitation")?, input(py, mtu_length, "mtu_length")?, input(py, mtu_speed, "mtu_speed")?);
