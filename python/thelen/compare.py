@@ -416,9 +416,9 @@ def compare(
     common = [m for m in res.muscles if m in ref.muscles]
     if want_m is not None:
         for m in want_m:
-            for side, other in ((res, "result"), (ref, "reference")):
+            for side, which in ((res, "result"), (ref, "reference")):
                 if m not in side.muscles:
-                    raise FileFormatError(f"compare: muscle {m!r} is not in the {other} {side.source} "
+                    raise FileFormatError(f"compare: muscle {m!r} is not in the {which} {side.source} "
                                           f"(its muscles: {_names(side.muscles)})")
         common = want_m
     if not common:

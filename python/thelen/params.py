@@ -108,7 +108,7 @@ def _field_error(cls: type, name: str, arr: np.ndarray, bad: np.ndarray, expecte
     return ParameterError(f"{cls.__name__}.{name} must be {expected}, got {value!r}{where}", field=name, index=index, value=value, expected=expected)
 
 
-def _check_field(cls: type, name: str, value: Any) -> np.ndarray:
+def _check_field(cls: type[BaseParams], name: str, value: Any) -> np.ndarray:
     arr = real_array(f"{cls.__name__}.{name}", value, "a real, finite number or array")  # no complex, masked, None, str
     bad = ~np.isfinite(arr)
     if bad.any():

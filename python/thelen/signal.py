@@ -152,7 +152,7 @@ class Signal:
         self.times = times
         self.values = values
         self.coef = coef  # (rows, pieces, 4): c0 + c1 s + c2 s^2 + c3 s^3, s = t - times[piece]
-        self._packed = None  # the arrays handed to the core, made once (thelen.simulation)
+        self._packed: tuple[tuple[str, float, float | None], tuple[Any, ...]] | None = None  # the arrays handed to the core, made once (thelen.simulation)
 
     # -- constructors ---------------------------------------------------------
     @classmethod
@@ -248,7 +248,7 @@ class Signal:
             out = c[..., 1] + s * (2.0 * c[..., 2] + s * 3.0 * c[..., 3])
         else:
             out = c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
-            if self.kind == "steps":  # node 0's value holds at t_0 itself
+            if self.kind == "steps" and self.times is not None:  # node 0's value holds at t_0 itself
                 out = np.where(t == self.times[0], np.atleast_2d(self.values)[:, :1].reshape((-1,) + (1,) * t.ndim), out)
         if self.n_muscles is None:
             return out[0]
@@ -263,7 +263,7 @@ class Signal:
         return self._eval(t, True)
 
     def __repr__(self) -> str:
-        if self.kind == "constant":
+        if self.kind == "constant" or self.times is None:  # (only a constant has no times)
             return f"Signal.constant({self.values.tolist()!r})"
         shape = self.values.shape
         return f"Signal.{self.kind}(times=[{float(self.times[0])!r} .. {float(self.times[-1])!r}], values shape {shape})"

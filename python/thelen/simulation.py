@@ -221,8 +221,8 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
     """A cubic spline can overshoot between its knots: refuse one that leaves
     [lo, hi] anywhere in its span (each piece's extrema are where its
     derivative c1 + 2 c2 s + 3 c3 s^2 vanishes), naming the time and value."""
-    if not (math.isfinite(lo) or (hi is not None and math.isfinite(hi))):
-        return
+    if sig.times is None or not (math.isfinite(lo) or (hi is not None and math.isfinite(hi))):
+        return  # (a constant has no knots: only a cubic is checked here)
     c = sig.coef  # (rows, pieces, 4)
     h = np.diff(sig.times)  # (pieces,)
     c1, c2, c3 = c[..., 1], c[..., 2], c[..., 3]
@@ -255,13 +255,13 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
 
 def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
     """Check a signal (or a plain number: a constant) against the output times and its physical range; pack it for the core."""
-    if type(sig) is not Signal:
-        v = float(sig)
-        if not (v >= lo and (hi is None or v <= hi)):
+    if not isinstance(sig, Signal):
+        x = float(sig)
+        if not (x >= lo and (hi is None or x <= hi)):
             rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
-            raise InputError(f"{name}: values must be {rng}, got {np.float64(v)!r} at index ()", field=name, index=(), value=v, expected=rng)
+            raise InputError(f"{name}: values must be {rng}, got {np.float64(x)!r} at index ()", field=name, index=(), value=x, expected=rng)
         coef = np.zeros(4)
-        coef[0] = v
+        coef[0] = x
         return (0, _EMPTY, coef, 1, coef[:1])
     a, b = sig.span
     if t[0] < a or t[-1] > b:
@@ -466,7 +466,7 @@ def simulate(
         label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731
         lines = "; ".join(f"{label(i)}: {s}" for i, s in bad[:5])
         more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
-        first = status[bad[0][0]]
+        first = next(e for e in status if e is not None)  # the error of muscle bad[0][0]
         err = SimulationError(
             f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}",
             index=None if single else bad[0][0],

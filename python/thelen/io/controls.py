@@ -54,7 +54,8 @@ def _control_linear(where: str, el: ET.Element, default: ET.Element | None) -> S
     nodes = nodes_el.findall("ControlLinearNode")
     if not nodes:
         raise FileFormatError(f"{where}: <x_nodes> has no <ControlLinearNode>")
-    times, values = [], []
+    times: list[float] = []
+    values: list[float] = []
     for k, node in enumerate(nodes):
         for tag, out in (("t", times), ("value", values)):
             sub = node.find(tag)

@@ -380,7 +380,7 @@ class OsimModel:
     def __repr__(self) -> str:
         shown = ", ".join(self.names[:6]) + (", ..." if len(self.muscles) > 6 else "")
         n_assumed = sum(1 for a in self.assumed.values() if a)
-        counts = {}
+        counts: dict[str, int] = {}
         for f, _ in self.formulation.values():
             counts[f] = counts.get(f, 0) + 1
         forms = ", ".join(f"{c} {f}" for f, c in counts.items()) or "none"

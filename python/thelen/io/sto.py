@@ -287,14 +287,14 @@ def read_sto(path: str | os.PathLike) -> StoTable:
                 raise ValueError
             rows.append([float(x) for x in fields])
         except ValueError:
-            j = next((j for j, x in enumerate(fields) if decimal(x) is None), None)
-            if j is None:  # the values are numbers, the separators are not ASCII whitespace
+            j_bad = next((j for j, x in enumerate(fields) if decimal(x) is None), None)
+            if j_bad is None:  # the values are numbers, the separators are not ASCII whitespace
                 c = next(c for c in line if not c.isascii())
                 raise FileFormatError(
                     f"{p}: line {i + 1}: the character {c!r} (U+{ord(c):04X}) separates values; expected tabs or spaces"
                 ) from None
             raise FileFormatError(
-                f"{p}: line {i + 1}: value {shown(fields[j])} in column {shown(labels[j])} is not a number{why_not(fields[j])}"
+                f"{p}: line {i + 1}: value {shown(fields[j_bad])} in column {shown(labels[j_bad])} is not a number{why_not(fields[j_bad])}"
             ) from None
         row_lines.append(i + 1)
 
@@ -446,7 +446,10 @@ def write_sto(
             raise ValueError(f"write_sto: invalid column label {shown(label)} (not empty, not 'time')")
     if len(set(table.labels)) != len(table.labels):
         seen: set[str] = set()
-        dup = next(x for x in table.labels if x in seen or seen.add(x))
+        for dup in table.labels:  # the first label that repeats one before it
+            if dup in seen:
+                break
+            seen.add(dup)
         raise ValueError(f"write_sto: duplicate column label {shown(dup)}")
     t = table.time
     if not np.isfinite(t).all():
@@ -454,8 +457,8 @@ def write_sto(
     with np.errstate(over="ignore"):
         steps = np.diff(t)
     if (steps <= 0).any():
-        k = int(np.argmax(steps <= 0))
-        raise ValueError(f"write_sto: time must be strictly increasing, but time[{k + 1}]={float(t[k + 1])!r} <= {float(t[k])!r}")
+        i = int(np.argmax(steps <= 0))
+        raise ValueError(f"write_sto: time must be strictly increasing, but time[{i + 1}]={float(t[i + 1])!r} <= {float(t[i])!r}")
     if not np.isfinite(table.data).all():
         i, j = (int(x) for x in np.argwhere(~np.isfinite(table.data))[0])
         raise ValueError(f"write_sto: non-finite value in column {shown(table.labels[j])} at time {float(t[i])!r} ({float(table.data[i, j])!r})")
