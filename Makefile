@@ -5,7 +5,9 @@
 #   make test   sets everything up (also the `dev` extra of pyproject.toml and,
 #               where it installs, opensim 4.6) and runs every test: cargo test,
 #               then plain pytest (the tests, the README's examples, the doctests:
-#               pyproject.toml [tool.pytest.ini_options])
+#               pyproject.toml [tool.pytest.ini_options]), then `make lint`
+#   make lint   ruff and mypy (pinned in the `dev` extra; configured in
+#               pyproject.toml [tool.ruff], [tool.mypy])
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -13,7 +15,7 @@ SOURCES := $(shell find crates python -name '*.rs' -o -name '*.py' -o -name '*.p
 # the packages of an extra of pyproject.toml, one a line (the one list of them)
 EXTRA = $(PY) -c 'import sys, tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"][sys.argv[1]]))'
 
-.PHONY: setup demo test test-rust test-python bench clean
+.PHONY: setup demo test test-rust test-python lint bench clean
 
 setup: $(VENV)/.built $(VENV)/.deps-test
 
@@ -43,13 +45,22 @@ $(VENV)/.built: $(VENV)/.deps-demo $(SOURCES)
 demo: $(VENV)/.built
 	$(VENV)/bin/thelen demo
 
-test: test-rust test-python
+test: test-rust test-python lint
 
 test-rust:
 	cargo test --release --workspace --exclude thelen-py
 
 test-python: setup
 	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH pytest -q
+
+# both linters run (so that one run shows every finding), then it fails if
+# either did; examples/ is checked once it exists
+LINT_PATHS := python tests benchmarks $(wildcard examples)
+lint: $(VENV)/.deps-test
+	@rc=0; \
+	echo "ruff check $(LINT_PATHS)"; $(VENV)/bin/ruff check $(LINT_PATHS) || rc=1; \
+	echo "mypy (pyproject.toml [tool.mypy] files)"; $(VENV)/bin/mypy || rc=1; \
+	exit $$rc
 
 bench: setup
 	$(PY) benchmarks/bench_evaluate.py --rust
