@@ -165,8 +165,14 @@ impl Stepper {
         mtu_speed: Option<&Bound<'py, PyAny>>,
         out: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let zero = PyFloat::new(py, 0.0).into_any();
-        let mtu_speed = mtu_speed.unwrap_or(&zero);
+        let zero; // made only when mtu_speed is left out (the lean path allocates nothing)
+        let mtu_speed = match mtu_speed {
+            Some(v) => v,
+            None => {
+                zero = PyFloat::new(py, 0.0).into_any();
+                &zero
+            }
+        };
         let n = each!(&self.inner, m, M => m.len());
         let q = self.outputs.len();
         let (u, l, v) = (input(py, excitation, "excitation")?, input(py, mtu_length, "mtu_length")?, input(py, mtu_speed, "mtu_speed")?);
