@@ -102,7 +102,9 @@ def test_the_dev_extra_holds_every_extra():
             continue
         assert set(reqs) <= dev, f"the dev extra lacks the {name!r} extra's {sorted(set(reqs) - dev)}"
     for tool in ("maturin", "pytest", "hypothesis", "ruff", "mypy"):
-        assert any(r.split(">")[0].split("[")[0] == tool for r in dev), tool
+        assert any(re.split(r"[<>=!~\[; ]", r)[0] == tool for r in dev), tool
+    for tool in ("ruff", "mypy"):  # pinned exactly: `make lint` gives the same verdict everywhere
+        assert any(re.fullmatch(rf"{tool}==[0-9.]+", r) for r in dev), f"{tool} is not pinned with == in the dev extra"
     make = (ROOT / "Makefile").read_text()
     assert "pip install -q -r $(VENV)/dev-requirements.txt" in make
     assert not re.search(r"pip install[^\n]*\b(scipy|hypothesis|matplotlib|pytest)\b", make), "the Makefile re-lists packages"
