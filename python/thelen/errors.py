@@ -3,7 +3,8 @@ RuntimeError (a computation that could not be completed)."""
 
 from __future__ import annotations
 
-__all__ = ["ThelenError", "EquilibriumError", "SimulationError", "FileFormatError", "UnknownMuscleError"]
+__all__ = ["ThelenError", "EquilibriumError", "SimulationError", "FileFormatError", "UnknownMuscleError", "NameMismatchError",
+           "MissingExtraError"]
 
 
 class ThelenError(Exception):
@@ -27,3 +28,19 @@ class UnknownMuscleError(ThelenError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class NameMismatchError(FileFormatError):
+    """An input lacks a column (or control, or key) for a muscle of the trial.
+
+    The message names the input, the muscle and the labels tried, then the
+    names on both sides; ``where`` (the input), ``muscles`` (the trial's)
+    and ``available`` (the input's labels) hold them."""
+
+    where: str = ""
+    muscles: list = []
+    available: list = []
+
+
+class MissingExtraError(ThelenError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""

@@ -156,15 +156,31 @@ class SimulationResult(Quantities):
     values are NaN from the first output time it did not reach.
     """
 
-    __slots__ = ("t", "stats", "status", "_single", "names")
+    __slots__ = ("t", "stats", "status", "_single", "names", "formulations")
 
-    def __init__(self, t, data, stats, status, single, names=None):
+    def __init__(self, t, data, stats, status, single, names=None, formulations=None):
         self.t = t
         self._data = data
         self.stats = stats
         self.status = status
         self._single = single
         self.names = names
+        #: The formulation of each muscle (a merged result of a trial may hold both).
+        self.formulations = tuple(formulations) if formulations is not None else ()
+
+    def to_pandas(self, outputs: Sequence[str] | None = None):
+        """A pandas DataFrame: time index (``time``, s), a column ``/forceset/NAME/QUANTITY`` per
+        muscle and quantity (the labels ``write_sto`` writes; see ``thelen.io.results``)."""
+        from .io.results import result_frame
+
+        return result_frame(self, outputs)
+
+    def to_xarray(self, outputs: Sequence[str] | None = None):
+        """An xarray Dataset: dims ``muscle`` x ``time``, a data variable per quantity (units in
+        its attributes), the formulation and status of each muscle as coordinates."""
+        from .io.results import result_dataset
+
+        return result_dataset(self, outputs)
 
     @property
     def success(self) -> bool:
@@ -263,9 +279,9 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
 
 def simulate(
     params: Any,
-    t: Any,
-    excitation: Any,
-    mtu_length: Any,
+    t: Any = None,
+    excitation: Any = None,
+    mtu_length: Any = None,
     initial_activation: Any = None,
     initial_fiber_length: Any = None,
     rtol: float = 1e-8,
@@ -334,7 +350,22 @@ def simulate(
     Returns
     -------
     SimulationResult
+
+    ``simulate(trial, rtol=..., outputs=...)`` with a :class:`thelen.io.Trial`
+    (from :func:`thelen.io.load_trial`) is ``trial.simulate(...)``.
     """
+    from .io.trial import Trial
+
+    if isinstance(params, Trial):
+        if t is not None or excitation is not None or mtu_length is not None or initial_activation is not None \
+                or initial_fiber_length is not None:
+            raise TypeError("simulate(trial, ...): the trial holds the times and the inputs; pass only options "
+                            "(rtol, atol, outputs, threads, ...)")
+        return params.simulate(rtol, atol, h_max=h_max, max_steps=max_steps, events=events, threads=threads,
+                               on_failure=on_failure, outputs=outputs)
+    missing = [k for k, v in (("t", t), ("excitation", excitation), ("mtu_length", mtu_length)) if v is None]
+    if missing:
+        raise TypeError(f"simulate() missing the argument(s) {', '.join(missing)} (needed with muscle parameters)")
     params = as_params(params)
     if len(params.shape) > 1:
         raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {params.shape}")
@@ -425,7 +456,8 @@ def simulate(
             # a failure before the first step (no initial equilibrium...) is at the start time
             status_s.append(f"failed at the start, t = {float(t[0])!r} s: {msg}" if math.isnan(tf)
                             else f"integration failed at t = {tf!r} s: {msg}")
-    result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None)
+    result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None,
+                              (params.formulation,) * n)
     if on_failure == "raise" and not result.success:
         bad = [(i, s) for i, s in enumerate(status_s) if s != "success"]
         label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731

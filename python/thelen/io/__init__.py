@@ -5,6 +5,11 @@ Only NumPy and the standard library are needed; OpenSim itself is not.
 * :func:`read_osim` -> :class:`OsimModel`: Thelen 2003 muscle parameters.
 * :func:`read_sto` -> :class:`StoTable`, :func:`write_sto`: time series.
 * :func:`read_controls` -> ``{name: Signal}``, :func:`controls_for`: excitations.
+* :func:`load_trial` -> :class:`Trial`: a model's muscles with their inputs,
+  aligned by name; ``trial.simulate()``.
+* ``thelen.io.results``: a SimulationResult as columns, pandas, xarray, and
+  ``.sto``/``.csv``/``.parquet`` files; ``thelen.io.frames``: DataFrames and
+  DataArrays as tables (pandas and xarray are optional).
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 from .controls import control_name, controls_for, read_controls
 from .osim import NEW_DEFAULTS, THELEN_TAGS, OsimModel, opensim_era, read_osim
 from .sto import StoTable, read_sto, write_sto
+from .trial import Trial, load_trial
 
 __all__ = [
     "read_osim",
@@ -25,4 +31,6 @@ __all__ = [
     "read_controls",
     "controls_for",
     "control_name",
+    "load_trial",
+    "Trial",
 ]

@@ -179,6 +179,12 @@ class StoTable:
         """The values of a muscle's column: see :meth:`muscle_label`."""
         return self.data[:, self.labels.index(self.muscle_label(muscle, quantity))]
 
+    def to_pandas(self):
+        """A pandas DataFrame: time index (``time``), a column per label (needs pandas)."""
+        from .frames import frame_from_table
+
+        return frame_from_table(self)
+
     def __repr__(self) -> str:
         span = f"t=[{float(self.time[0])!r} .. {float(self.time[-1])!r}]" if self.time.size else "no rows"
         shown = ", ".join(self.labels[:5]) + (", ..." if len(self.labels) > 5 else "")
@@ -215,8 +221,16 @@ def _parse_yes_no(value: str, where: str) -> bool:
     raise FileFormatError(f"{where}: inDegrees={value!r}, expected yes or no")
 
 
-def read_sto(path: str | os.PathLike) -> StoTable:
-    """Read an OpenSim Storage file (``.sto`` / ``.mot``, version 1 or 3): see the module docstring."""
+def read_sto(path: str | os.PathLike, *, as_pandas: bool = False) -> Any:
+    """Read an OpenSim Storage file (``.sto`` / ``.mot``, version 1 or 3): see the module docstring.
+
+    ``as_pandas=True`` gives ``read_sto(path).to_pandas()``: a DataFrame with a
+    ``time`` index (the header's metadata in its ``attrs``)."""
+    if as_pandas:
+        table = read_sto(path)
+        df = table.to_pandas()
+        df.attrs.update({"name": table.name, **table.metadata})
+        return df
     p = Path(path)
     lines = _read_text(p).split("\n")
 
@@ -380,10 +394,15 @@ def write_sto(
     in_degrees: bool | None = None,
     metadata: Mapping[str, str] | None = None,
     description: str | None = None,
+    progress: Any = None,
 ) -> Path:
     """Write a Storage version 1 file, atomically; returns the path.
 
-    ``table`` is a :class:`StoTable` or a pair ``(time, {label: values})``.
+    ``table`` is a :class:`StoTable`, a pair ``(time, {label: values})``, or a
+    pandas DataFrame (time index, a column per label: see
+    :mod:`thelen.io.frames`; duplicate columns or a non-increasing index are
+    refused, naming the column or row). ``progress(rows_done, rows)`` is
+    called as the rows are written.
     ``name`` (default: the table's name, else the file's stem, with control
     characters escaped and ``=`` replaced by ``-``),
     ``in_degrees`` (default: the table's, else False), extra ``metadata``
@@ -407,11 +426,15 @@ def write_sto(
     target, so that its message names the file.
     """
     target = Path(path)
+    if (type(table).__module__ or "").startswith(("pandas", "xarray")):
+        from .frames import table_from_frame
+
+        table = table_from_frame(table, "write_sto: table")
     if not isinstance(table, StoTable):
         try:
             time, columns = table
         except (TypeError, ValueError):
-            raise TypeError("write_sto: table must be a StoTable or a pair (time, {label: values})") from None
+            raise TypeError("write_sto: table must be a StoTable, a pandas DataFrame or a pair (time, {label: values})") from None
         table = StoTable.from_columns(time, columns)
     name = table.name if name is None else name
     name = name or (header_text(target.stem).replace("=", "-") or "table")
@@ -471,12 +494,12 @@ def write_sto(
         "endheader",
         "\t".join(["time", *table.labels]),
     ]
-    _atomic_write(target, header, np.column_stack([t, table.data]))
+    _atomic_write(target, header, np.column_stack([t, table.data]), progress=progress)
     return target
 
 
-def _format_row(row: np.ndarray) -> str:
-    return "\t".join(["%.17g" % v for v in row.tolist()])
+def _format_row(row: np.ndarray, sep: str = "\t") -> str:
+    return sep.join(["%.17g" % v for v in row.tolist()])
 
 
 def _naming(exc: OSError, target: Path) -> OSError:
@@ -488,7 +511,7 @@ def _naming(exc: OSError, target: Path) -> OSError:
     return out
 
 
-def _atomic_write(target: Path, header: list[str], rows: np.ndarray) -> None:
+def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = "\t", progress: Any = None) -> None:
     """Write header lines and rows to a temporary file next to target, then os.replace it.
 
     Any OSError (a full disk, no permission, a missing folder) is raised as the
@@ -504,8 +527,12 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write("\n".join(header) + "\n")
-            for row in rows:
-                f.write(_format_row(row) + "\n")
+            total = len(rows)
+            block = 2000
+            for start in range(0, total, block):
+                f.write("".join(_format_row(row, sep) + "\n" for row in rows[start : start + block]))
+                if progress is not None:
+                    progress(min(start + block, total), total)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, target)

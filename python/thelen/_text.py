@@ -1,0 +1,125 @@
+"""Plain-text tables and summaries for the command line (``thelen info``, ``simulate``, ``equilibrium``)."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["table", "grouped", "formulation_lines", "groups_by_formulation", "model_summary"]
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[str]], align: str | None = None) -> str:
+    """A plain-text table; align is one of 'l'/'r' per column (default: first left, others right)."""
+    align = align or "l" + "r" * (len(headers) - 1)
+    widths = [max(len(str(h)), *(len(str(r[j])) for r in rows)) if rows else len(str(h)) for j, h in enumerate(headers)]
+
+    def fmt(cells):
+        return "  ".join(str(c).ljust(w) if a == "l" else str(c).rjust(w) for c, w, a in zip(cells, widths, align)).rstrip()
+
+    return "\n".join([fmt(headers), fmt(["-" * w for w in widths]), *(fmt(r) for r in rows)])
+
+
+def grouped(per_muscle: dict[str, dict[str, Any]], show: Callable[[str, Any], str]) -> str:
+    """'  key=value (all 9 muscles)' lines, grouping the muscles that share an entry."""
+    groups: dict[str, list[str]] = {}
+    for name, entries in per_muscle.items():
+        for k, v in entries.items():
+            groups.setdefault(show(k, v), []).append(name)
+    if not groups:
+        return "  none"
+    n = len(per_muscle)
+    lines = []
+    for entry, who in groups.items():
+        if len(who) == n:
+            where = f"all {n} muscles" if n > 1 else "the muscle"
+        else:
+            where = ", ".join(who) if len(who) <= 4 else f"{len(who)} muscles: {', '.join(who[:4])}, ..."
+        lines.append(f"  {entry}  ({where})")
+    return "\n".join(lines)
+
+
+def formulation_lines(model, names: Sequence[str]) -> str:
+    """'  opensim4: why  (all 9 muscles)' lines: the formulation of each muscle and why."""
+    return grouped({n: {model.formulation[n][0]: model.formulation[n][1]} for n in names}, lambda k, v: f"{k}: {v}")
+
+
+def groups_by_formulation(model, names: Sequence[str]) -> list[tuple[str, np.ndarray]]:
+    """[(formulation, indices into names)], in order of first appearance."""
+    order: dict[str, list[int]] = {}
+    for i, n in enumerate(names):
+        order.setdefault(model[n].formulation, []).append(i)
+    return [(f, np.array(idx)) for f, idx in order.items()]
+
+
+#: Short names and units of the parameters in ``thelen info``'s table.
+SHORT = {
+    "max_isometric_force": ("F0", "N"), "optimal_fiber_length": ("l0", "m"), "tendon_slack_length": ("lTs", "m"),
+    "pennation_angle_at_optimal": ("alpha0", "deg"), "activation_time_constant": ("tau_act", "s"),
+    "deactivation_time_constant": ("tau_deact", "s"), "vmax": ("Vmax", "l0/s"), "vmax0": ("Vmax0", "l0/s"),
+    "fmax_tendon_strain": ("eps0T", ""), "fmax_muscle_strain": ("eps0M", ""), "kshape_active": ("gamma", ""),
+    "kshape_passive": ("kPE", ""), "damping": ("damping", ""), "af": ("Af", ""), "flen": ("Flen", ""),
+    "max_contraction_velocity": ("vmax", "l0/s"), "minimum_activation": ("a_min", ""),
+    "fv_linear_extrap_threshold": ("fv_thresh", ""), "maximum_pennation_angle": ("phi_max", "deg"),
+}
+
+
+def _fmt(field: str, v: float) -> str:
+    if field in ("pennation_angle_at_optimal", "maximum_pennation_angle"):
+        return f"{np.degrees(v):.2f}"
+    return f"{v:.6g}"
+
+
+def _short(f: str) -> tuple[str, str]:
+    return SHORT.get(f, (f, ""))
+
+
+def model_summary(m, names: Sequence[str]) -> list[str]:
+    """The lines of ``thelen info``: version, formulations, a table of the muscles, shared,
+    skipped, unused, assumed and inherited values."""
+    params = {n: m[n] for n in names}
+    out = [f"{m.path}: model {m.name!r}, OpenSim document Version {m.version} ({m.opensim_version})",
+           f"{len(m.muscles)} Thelen 2003 muscle(s)" + (f", {len(names)} shown" if len(names) != len(m.muscles) else ""),
+           "Formulation (why):", formulation_lines(m, names)]
+    groups = [(f, [names[i] for i in idx]) for f, idx in groups_by_formulation(m, names)]
+    varying: list[str] = []
+    shared: list[tuple[str, list[str], list[str]]] = []
+    for form, members in groups:
+        fields = params[members[0]].FIELDS
+        vary = [f for f in fields[4:] if len({float(getattr(params[n], f)) for n in members}) > 1]
+        varying += [f for f in vary if f not in varying]
+        shared.append((form, members, [f for f in fields[4:] if f not in vary]))
+    shown = list(params[names[0]].FIELDS[:4]) + varying
+    headers = ["muscle", "type", "formulation"] + [f"{_short(f)[0]} ({_short(f)[1]})" if _short(f)[1] else _short(f)[0]
+                                                   for f in shown]
+
+    def cell(n: str, f: str) -> str:
+        return _fmt(f, float(getattr(params[n], f))) if f in params[n].FIELDS else "-"
+
+    rows = [[n, m.muscle_types.get(n, ""), m.formulation[n][0]] + [cell(n, f) for f in shown] for n in names]
+    out += ["", table(headers, rows, "lll" + "r" * len(shown))]
+    for form, members, same in shared:
+        if not same:
+            continue
+        who = "the muscle" if len(members) == 1 else f"all {len(members)} muscles" if len(groups) == 1 else f"the {len(members)} {form} muscles"
+        if len(groups) > 1 and len(members) == 1:
+            who = f"the {form} muscle"
+        out += ["", f"Shared by {who}:"]
+        p0 = params[members[0]]
+        for f in same:
+            unit = f" {_short(f)[1]}" if _short(f)[1] else ""
+            out.append(f"  {f:28s} {_fmt(f, float(getattr(p0, f)))}{unit}  ({_short(f)[0]})")
+    out.append("")
+    if m.skipped:
+        out.append(f"Skipped (not Thelen 2003 muscles, {len(m.skipped)}): " + ", ".join(f"{n} ({t})" for n, t in m.skipped))
+    else:
+        out.append("Skipped: none (every force of the ForceSet is a Thelen 2003 muscle)")
+    out += ["Unused properties (in the file, not parameters of the muscle's formulation):",
+            grouped({n: m.unused.get(n, {}) for n in names}, lambda k, v: f"{k}={v}"),
+            "Assumed values (not in the file; where each comes from):",
+            grouped({n: {(k, m.assumed_reason.get(n, {}).get(k, "")): v for k, v in m.assumed.get(n, {}).items()}
+                     for n in names}, lambda k, v: f"{k[0]}={v:g}" + (f" [{k[1]}]" if k[1] else ""))]
+    inherited = {n: m.inherited.get(n, {}) for n in names}
+    if any(inherited.values()):
+        out += ["Inherited from the model's <defaults> block:", grouped(inherited, lambda k, v: f"{k}={v:g}")]
+    return out
