@@ -498,8 +498,8 @@ def write_sto(
     return target
 
 
-def _format_row(row: np.ndarray, sep: str = "\t") -> str:
-    return sep.join(["%.17g" % v for v in row.tolist()])
+def _format_row(row: np.ndarray) -> str:
+    return "\t".join(["%.17g" % v for v in row.tolist()])
 
 
 def _naming(exc: OSError, target: Path) -> OSError:
@@ -530,7 +530,8 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = 
             total = len(rows)
             block = 2000
             for start in range(0, total, block):
-                f.write("".join(_format_row(row, sep) + "\n" for row in rows[start : start + block]))
+                lines = "".join(_format_row(row) + "\n" for row in rows[start : start + block])
+                f.write(lines if sep == "\t" else lines.replace("\t", sep))
                 if progress is not None:
                     progress(min(start + block, total), total)
             f.flush()

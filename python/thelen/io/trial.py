@@ -230,16 +230,24 @@ def _stack_controls(where: str, sigs: list[Signal], names: Sequence[str], unit: 
         raise ValueError(f"{where}: the controls on their common nodes: {exc}") from None
 
 
-def _by_name(where: str, signals: Mapping[str, Any], names: Sequence[str], quantity: str) -> list[Any]:
-    """Each muscle's entry of a {label: value} mapping (labels in OpenSim's forms)."""
-    labels = list(signals)
+def _by_name(where: str, signals: Mapping[str, Any], names: Sequence[str], quantity: str | None = None,
+             also: str | None = None) -> list[Any]:
+    """Each muscle's entry of a {label: value} mapping (labels in OpenSim's forms, see muscle_columns)."""
+    labels = [str(k) for k in signals]
     table = StoTable(np.zeros(0), np.zeros((0, len(labels))), labels, name=where)
+    keys = dict(zip(labels, signals))
     out = []
     for n in names:
         try:
-            out.append(signals[table.muscle_label(n, quantity)])
+            label = table.muscle_label(n, quantity)
         except FileFormatError as first:
-            raise _mismatch(where, first, names, labels, "its names") from None
+            try:
+                if also is None:
+                    raise
+                label = table.muscle_label(n, also)
+            except FileFormatError:
+                raise _mismatch(where, first, names, labels, "its names") from None
+        out.append(signals[keys[label]])
     return out
 
 
@@ -715,7 +723,7 @@ def load_trial(
         if mtu_speed is not None:
             raise ValueError(f"{arg['mtu_speed']} needs a {arg['mtu_length']} table (a constant length has speed 0)")
         if isinstance(mtu_length, Mapping):
-            vals = _by_name(f"{arg['mtu_length']} (a dict)", mtu_length, names, "length")
+            vals = _by_name(f"{arg['mtu_length']} (a dict)", mtu_length, names, None, "length")
             if all(not isinstance(v, Signal) for v in vals):
                 msig = Signal.constant(np.array([float(v) for v in vals]))
             elif all(isinstance(v, Signal) and v.kind == vals[0].kind and v.times is not None

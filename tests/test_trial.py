@@ -1,0 +1,244 @@
+"""thelen.io.load_trial / Trial: inputs aligned by muscle name, what was assumed, the same numbers as
+the command line; --outputs, CSV and Parquet, the size estimate, the progress bar."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import thelen
+from thelen._progress import Progress
+from thelen.cli import main
+from thelen.errors import FileFormatError, NameMismatchError, SimulationError
+from thelen.io import load_trial, read_osim, read_sto, write_sto
+
+DATA = Path(__file__).resolve().parent / "data"
+TRIAL = DATA / "leg6dof9musc_os2x"
+MODEL = TRIAL / "leg6dof9musc_adjustedMass.osim"
+CONTROLS = TRIAL / "leg6dof9musc_added_mass_controls.xml"
+LENGTHS = TRIAL / "leg6dof9musc_added_mass_CMC_MuscleTendonLength_opensim46.sto"
+STATES = TRIAL / "leg6dof9musc_added_mass_states.sto"
+ARM = DATA / "legacy_v20302_arm26.osim"
+MIXED = DATA / "mixed_v40600.osim"
+
+
+def run(*args, ok=True):
+    res = CliRunner().invoke(main, [str(a) for a in args])
+    if ok:
+        assert res.exit_code == 0, f"exit {res.exit_code}: {res.output}"
+    return res
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return load_trial(MODEL, excitation=CONTROLS, mtu_length=LENGTHS, initial_state=STATES, muscles=["soleus_r", "tib_ant_r"])
+
+
+def test_the_trial_is_what_the_cli_simulates(trial, tmp_path):
+    out = tmp_path / "out.sto"
+    run("simulate", MODEL, "--muscle", "soleus_r,tib_ant_r", "--excitation", CONTROLS, "--mtu-length", LENGTHS,
+        "--initial-state", STATES, "-o", out, "-q")
+    table = read_sto(out)
+    r = trial.simulate()
+    assert r.names == ["soleus_r", "tib_ant_r"] and r.success
+    assert np.array_equal(table.time, r.t)
+    for i, name in enumerate(r.names):
+        for q in ("activation", "fiber_length", "tendon_force", "excitation"):
+            assert np.array_equal(table.column(f"/forceset/{name}/{q}"), r[q][i])
+
+
+def test_the_trial_says_what_it_assumed(trial):
+    text = " ".join(trial.assumed)
+    assert "formulation: opensim2 for all 2 muscles" in text
+    assert "step functions (use_steps=true)" in text and "not used (no muscle of the trial)" in text
+    assert "natural cubic spline" in text and "initial state: row t = 0.83 s" in text
+    assert "span: [0.83, 1.239] s" in text
+    everything = load_trial(ARM, 0.2, 0.3)
+    text = " ".join(everything.assumed)
+    assert "muscles: all 6 Thelen 2003 muscles" in text and "every 1 ms" in text
+    assert "activation = excitation at t0, fiber length = isometric equilibrium" in text
+    assert everything.t[0] == 0 and everything.t[-1] == 1 and everything.t.size == 1001
+
+
+def test_thelen_simulate_takes_a_trial(trial):
+    a, b = thelen.simulate(trial, rtol=1e-7), trial.simulate(rtol=1e-7)
+    assert np.array_equal(a.tendon_force, b.tendon_force)
+    with pytest.raises(TypeError, match="the trial holds the times"):
+        thelen.simulate(trial, np.linspace(0, 1, 3))
+    with pytest.raises(TypeError, match="missing the argument"):
+        thelen.simulate(read_osim(ARM)["TRIlong"])
+
+
+def test_outputs_pass_through(trial):
+    r = trial.simulate(outputs=["tendon_force"])
+    assert set(r.keys()) == {"activation", "fiber_length", "tendon_force"}
+    with pytest.raises(ValueError, match="not quantities"):
+        trial.simulate(outputs=["no_such_quantity"])
+
+
+def test_batches_give_the_same_bits_and_report_progress(trial):
+    whole = load_trial(MODEL, excitation=CONTROLS, mtu_length=LENGTHS, initial_state=STATES)
+    seen = []
+    a = whole.simulate(rtol=1e-6)
+    b = whole.simulate(rtol=1e-6, batch_size=2, progress=lambda done, total: seen.append((done, total)))
+    for k in a.keys():
+        assert np.array_equal(a[k], b[k], equal_nan=True), k
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen) and len(seen) == 1 + 5  # 0, then 5 batches of <= 2
+    assert seen[-1][0] == pytest.approx(seen[-1][1]) and seen[-1][1] == pytest.approx(9 * (whole.t1 - whole.t0))
+
+
+def test_names_in_any_opensim_form():
+    base = load_trial(ARM, excitation=0.3, mtu_length=0.3, muscles=["TRIlong", "TRIlat", "BRA"], t1=0.05)
+    forms = {"/forceset/TRIlong": 0.3, "TRIlat.excitation": 0.3, "/forceset/BRA/excitation": 0.3}
+    named = load_trial(ARM, excitation=forms, mtu_length={"BRA": 0.3, "TRIlat|length": 0.3, "TRIlong": 0.3},
+                       muscles=["TRIlong", "TRIlat", "BRA"], t1=0.05)
+    assert np.array_equal(base.simulate().tendon_force, named.simulate().tendon_force)
+
+
+def test_a_name_mismatch_names_both_sides(tmp_path):
+    other = tmp_path / "lengths.sto"
+    write_sto(other, ([0.0, 1.0], {"TRIlong": [0.3, 0.3], "muscle1": [0.3, 0.3]}))
+    with pytest.raises(NameMismatchError) as info:
+        load_trial(ARM, excitation=0.3, mtu_length=other, muscles=["TRIlong", "BRA"])
+    msg = str(info.value)
+    assert "lengths.sto" in msg and "no column for muscle 'BRA'" in msg
+    assert "The trial's muscles: TRIlong, BRA" in msg and "its columns: TRIlong, muscle1" in msg
+    assert info.value.available == ["TRIlong", "muscle1"]
+    with pytest.raises(NameMismatchError, match="TRImed.*its names: TRIlong"):
+        load_trial(ARM, excitation={"TRIlong": 0.1}, mtu_length=0.3, muscles=["TRIlong", "TRImed"])
+    with pytest.raises(NameMismatchError, match="no control for muscle 'TRImed'"):
+        load_trial(ARM, excitation=DATA / "controls_linear.xml", mtu_length=0.3, muscles=["TRImed"])
+
+
+def test_rows_without_names_need_the_muscles_in_order():
+    sig = thelen.Signal.linear([0.0, 1.0], [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [0.1, 0.1], [0.2, 0.2], [0.3, 0.3]])
+    with pytest.raises(ValueError, match="rows without muscle names"):
+        load_trial(ARM, excitation=sig, mtu_length=0.3)
+    names = read_osim(ARM).names
+    tr = load_trial(ARM, excitation=sig, mtu_length=0.3, muscles=names)
+    assert any("taken in the order of muscles=" in a for a in tr.assumed)
+    with pytest.raises(ValueError, match="has 6 rows, but the trial has 2 muscles"):
+        load_trial(ARM, excitation=sig, mtu_length=0.3, muscles=names[:2])
+
+
+def test_bad_input_is_a_typed_error_naming_the_argument(tmp_path):
+    with pytest.raises(ValueError, match=r"excitation must be in \[0, 1\], got 1.5"):
+        load_trial(ARM, excitation=1.5, mtu_length=0.3)
+    with pytest.raises(ValueError, match="mtu_length must be a finite number > 0 m"):
+        load_trial(ARM, excitation=0.5, mtu_length=float("nan"))
+    with pytest.raises(FileFormatError, match="do not cover the requested span"):
+        load_trial(MODEL, excitation=CONTROLS, mtu_length=LENGTHS, t1=2.0)
+    with pytest.raises(FileFormatError, match="no such file"):
+        load_trial(tmp_path / "nope.osim", 0.1, 0.3)
+    with pytest.raises(ValueError, match="'TRIlong' is given twice"):
+        load_trial(ARM, 0.1, 0.3, muscles=["TRIlong", "TRIlong"])
+    with pytest.raises(MemoryError, match="dt 1e-12 s"):
+        load_trial(ARM, 0.1, 0.3, dt=1e-12)
+    with pytest.raises(TypeError, match="model"):
+        load_trial(42, 0.1, 0.3)
+
+
+def test_a_failed_trial_raises_with_the_merged_result():
+    # shortening far faster than any fiber can: the domain is left, named per muscle
+    fast = thelen.Signal.linear([0.0, 0.01], [[0.35, 0.05]])
+    tr = load_trial(ARM, excitation=1.0, mtu_length=fast, muscles=["TRIlong"])
+    with pytest.raises(SimulationError, match="TRIlong") as info:
+        tr.simulate()
+    assert not info.value.result.success
+    assert not tr.simulate(on_failure="return").success
+
+
+def test_a_mixed_model_merges_both_formulations():
+    tr = load_trial(MIXED, excitation=0.3, mtu_length=0.35, t1=0.05)
+    r = tr.simulate()
+    forms = dict(zip(r.names, r.formulations))
+    assert set(forms.values()) == {"opensim2", "opensim4"}
+    i2 = r.names.index(next(n for n, f in forms.items() if f == "opensim2"))
+    only4 = next(k for k in thelen.SIM_OUTPUTS_OPENSIM4 if k not in thelen.SIM_OUTPUTS)
+    assert np.isnan(r[only4][i2]).all()
+    cols = thelen.io.results.result_columns(r)
+    assert f"/forceset/{r.names[i2]}/{only4}" not in cols
+    assert sum(c.startswith(f"/forceset/{r.names[i2]}/") for c in cols) == len(thelen.SIM_OUTPUTS)
+
+
+# -- the command line: --outputs, CSV, Parquet, the size estimate ----------------------------------------------
+def test_cli_outputs_choose_the_columns(tmp_path):
+    out = tmp_path / "out.sto"
+    res = run("simulate", ARM, "--muscle", "TRIlong,BRA", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
+              "--outputs", "activation,tendon_force", "-o", out)
+    assert read_sto(out).labels == [f"/forceset/{m}/{q}" for m in ("TRIlong", "BRA") for q in ("activation", "tendon_force")]
+    assert "writing " in res.output and "51 rows x 5 columns, about" in res.output and "assumed:" in res.output
+    res = run("simulate", ARM, "--excitation", "0.3", "--mtu-length", "0.27", "--outputs", "activation,bogus",
+              "-o", out, ok=False)
+    assert res.exit_code == 1 and res.stderr.startswith("thelen: error: --outputs: bogus is not a quantity")
+
+
+def test_cli_writes_csv(tmp_path):
+    out = tmp_path / "out.csv"
+    run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.01",
+        "--outputs", "fiber_length", "-o", out, "-q")
+    lines = out.read_text().splitlines()
+    assert lines[0] == "time,/forceset/TRIlong/fiber_length" and len(lines) == 12
+    r = load_trial(ARM, 0.3, 0.27, muscles=["TRIlong"], t1=0.01).simulate()
+    assert np.array_equal(np.array([float(x.split(",")[1]) for x in lines[1:]]), r.fiber_length[0])
+
+
+def test_cli_writes_parquet(tmp_path):
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "out.parquet"
+    run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.01", "-o", out, "-q")
+    df = pd.read_parquet(out)
+    assert list(df.columns[:3]) == ["time", "/forceset/TRIlong/activation", "/forceset/TRIlong/fiber_length"]
+    assert len(df) == 11 and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_cli_warns_before_a_large_output(tmp_path, monkeypatch):
+    import thelen.cli as cli
+
+    monkeypatch.setattr(cli, "LARGE_OUTPUT", 1000.0)
+    res = run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
+              "-o", tmp_path / "o.sto", "-q")
+    assert "thelen: warning:" in res.stderr and "--outputs" in res.stderr
+    assert res.stdout == ""  # -q: no summary
+
+
+def test_cli_refuses_an_unknown_suffix(tmp_path):
+    res = run("simulate", ARM, "--excitation", "0.3", "--mtu-length", "0.27", "-o", tmp_path / "o.xlsx", ok=False)
+    assert res.exit_code == 1 and ".sto, .mot, .csv, .parquet" in res.stderr.replace(" or ", ", ")
+
+
+# -- the progress bar -----------------------------------------------------------------------------------------
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_shows_percentage_and_time_left():
+    stream = _Tty()
+    bar = Progress("simulating 54 muscles", 10.0, stream=stream, delay=0.0, interval=60)
+    with bar:
+        bar.update(2.5)
+        assert "[" in bar.line() and " 25%" in bar.line() and "left" in bar.line()
+        bar._draw()
+    out = stream.getvalue()
+    assert " 25%" in out and "100%" in out and "done in" in out and out.endswith("\n")
+
+
+def test_progress_bar_is_quiet_off_a_terminal_or_when_asked():
+    for stream, enabled in ((io.StringIO(), True), (_Tty(), False)):
+        with Progress("x", 1.0, stream=stream, delay=0.0, interval=0.01, enabled=enabled) as bar:
+            bar.update(0.5)
+            bar._draw()
+        assert stream.getvalue() == ""
+
+
+def test_write_sto_reports_rows_written(tmp_path):
+    seen = []
+    t = np.linspace(0, 1, 4500)
+    write_sto(tmp_path / "x.sto", (t, {"a": t}), progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(2000, 4500), (4000, 4500), (4500, 4500)]
