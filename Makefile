@@ -14,7 +14,7 @@ setup: $(VENV)/.built
 $(VENV)/.deps:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click matplotlib pytest scipy hypothesis
+	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click matplotlib pytest scipy hypothesis pandas pyarrow xarray
 	@$(PY) -m pip install -q "opensim==4.6" || echo "note: opensim 4.6 is not installable here; the OpenSim comparison tests will skip"
 	touch $@
 
@@ -32,6 +32,7 @@ test-rust:
 
 test-python: setup
 	@$(PY) -c "import hypothesis" 2>/dev/null || $(PY) -m pip install -q hypothesis
+	@$(PY) -c "import pandas, pyarrow, xarray" 2>/dev/null || $(PY) -m pip install -q pandas pyarrow xarray || echo "note: pandas/pyarrow/xarray are not installable here; their tests will skip"
 	$(PY) -m pytest tests README.md python/thelen --doctest-glob='README.md' --doctest-modules -q
 
 bench: setup

@@ -123,3 +123,18 @@ def model_summary(m, names: Sequence[str]) -> list[str]:
     if any(inherited.values()):
         out += ["Inherited from the model's <defaults> block:", grouped(inherited, lambda k, v: f"{k}={v:g}")]
     return out
+
+
+def simulation_summary(trial, result, wall: float) -> list[str]:
+    """The lines ``thelen simulate`` prints after a run: the work, the formulations, a row per
+    muscle (peak tendon force, fiber length and activation ranges), what the trial assumed."""
+    names, m = trial.names, trial.model
+    st = result.stats
+    out = [f"simulated {len(names)} muscle(s) of {m.path.name} over [{trial.t0:g}, {trial.t1:g}] s, {trial.t.size} output "
+           f"times, {int(np.sum(st['n_accepted']))} steps, {wall:.3f} s wall", "formulation (why):", formulation_lines(m, names)]
+    tf = np.atleast_2d(result.tendon_force) if "tendon_force" in result else None
+    lm, act = np.atleast_2d(result.fiber_length), np.atleast_2d(result.activation)
+    rows = [[nm, f"{tf[i].max():.1f}" if tf is not None else "-", f"{lm[i].min() * 1e3:.2f} .. {lm[i].max() * 1e3:.2f}",
+             f"{act[i].min():.3f} .. {act[i].max():.3f}", trial.formulation[nm][0]] for i, nm in enumerate(names)]
+    out.append(table(["muscle", "peak tendon force (N)", "fiber length (mm)", "activation", "formulation"], rows, "lrrrl"))
+    return out + ["assumed:"] + [f"  {a}" for a in trial.assumed]

@@ -16,7 +16,6 @@ and tolerances and a result beyond the memory limit.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -28,7 +27,7 @@ from . import _text as text
 from ._outputs import PendingFiles, check_output, refuse_overwriting_inputs
 from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
-from .errors import ThelenError
+from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail, one_line as _one_line
 from .io.sto import header_text
 from .io.trial import mtu_length_table, mtu_speed_rows, name_index
 
@@ -37,109 +36,12 @@ __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
 #: The options of ``thelen simulate``, as its messages name them.
 CLI_ARGS = {"model": "MODEL", "muscles": "--muscle", "excitation": "--excitation", "mtu_length": "--mtu-length",
             "mtu_speed": "--mtu-speed", "initial_state": "--initial-state", "t0": "--t0", "t1": "--t1", "dt": "--dt",
-            "t": "--dt"}
+            "t": "--dt", "outputs": "--outputs"}
 #: Above this size (bytes) an output table gets a warning before it is written.
 LARGE_OUTPUT = 100e6
 
 
-# -- errors: one line -------------------------------------------------------------------------
-class CliError(click.ClickException):
-    """A problem with the input: shown as one line, exit status 1."""
-
-    def show(self, file: Any = None) -> None:
-        click.echo(f"thelen: error: {_one_line(self.message)}", err=True)
-
-
-def _one_line(msg: str) -> str:
-    return " ".join(str(msg).split())
-
-
-def _fail(message: str) -> CliError:
-    return CliError(message)
-
-
-def _describe(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.filename is not None:
-        return f"{exc.filename}: {exc.strerror or exc}"
-    return str(exc) or type(exc).__name__
-
-
-class _Group(click.Group):
-    """A click group whose errors are single lines (no usage dump, no traceback); commands in a newcomer's order."""
-
-    def list_commands(self, ctx: click.Context) -> list[str]:
-        return list(self.commands)
-
-    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, **extra: Any) -> Any:
-        extra.pop("standalone_mode", None)
-        try:
-            rv = super().main(args=args, prog_name="thelen", standalone_mode=False, **extra)
-        except click.exceptions.Abort:
-            click.echo("thelen: aborted", err=True)
-            sys.exit(1)
-        except click.exceptions.UsageError as exc:
-            cmd = exc.ctx.command_path if exc.ctx is not None else "thelen"
-            click.echo(f"thelen: error: {_one_line(exc.format_message())} (see '{cmd} --help')", err=True)
-            sys.exit(exc.exit_code)
-        except click.ClickException as exc:
-            exc.show()
-            sys.exit(exc.exit_code)
-        except (ThelenError, ValueError, OSError, MemoryError, ImportError) as exc:
-            if os.environ.get("THELEN_TRACEBACK"):
-                raise
-            click.echo(f"thelen: error: {_one_line(_describe(exc))}", err=True)
-            sys.exit(1)
-        except Exception as exc:  # a bug, or a case not foreseen: still one line, exit 1
-            if os.environ.get("THELEN_TRACEBACK"):
-                raise
-            click.echo(f"thelen: error: internal error: {type(exc).__name__}: {_one_line(_describe(exc))[:300]} "
-                       "(THELEN_TRACEBACK=1 shows the traceback)", err=True)
-            sys.exit(1)
-        sys.exit(rv if isinstance(rv, int) else 0)
-
-
-# -- options -----------------------------------------------------------------------------------
-def _as_number(value: str) -> float | None:
-    """The value of a VALUE argument (ASCII decimal, as in files), else None (then it is a file name)."""
-    from .io._numbers import decimal
-
-    return decimal(value)
-
-
-def _opt(param: click.Parameter | None) -> str:
-    return param.opts[0] if param is not None and param.opts else "the option"
-
-
-class _Finite(click.ParamType):
-    """A float option: ASCII decimal (else a usage error, as click's float), finite (else exit 1)."""
-
-    name = "float"
-
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float:
-        number = value if isinstance(value, float) else _as_number(str(value))
-        if number is None:
-            self.fail(f"{str(value)!r} is not a number", param, ctx)
-        if not np.isfinite(number):
-            raise _fail(f"{_opt(param)} must be a finite number, got {value}")
-        return float(number)
-
-
-class _Threads(click.ParamType):
-    """--threads: a positive integer (else exit 1)."""
-
-    name = "integer"
-
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> int:
-        t = str(value).strip()
-        digits = t[1:] if t[:1] in "+-" else t
-        if not (digits.isascii() and digits.isdigit()):
-            self.fail(f"{t!r} is not an integer", param, ctx)
-        if len(digits) > 18 or not 1 <= int(t) < 2**63:
-            raise _fail(f"{_opt(param)} must be a positive integer (a number of threads), got {t}")
-        return int(t)
-
-
-FINITE = _Finite()
+FINITE = Finite()
 FORMULATION_HELP = (
     "Read every muscle of MODEL as this formulation: opensim2 (OpenSim 2.x Thelen2003Muscle, "
     "4.x Thelen2003Muscle_Deprecated) or opensim4 (OpenSim 3.x/4.x Thelen2003Muscle). Default: by element "
@@ -234,7 +136,7 @@ Units are SI throughout: s, m, N, rad.
 
 
 
-@click.group(cls=_Group, help=MAIN_HELP, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.group(cls=Group, help=MAIN_HELP, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, "--version", prog_name="thelen", message="%(prog)s %(version)s")
 def main() -> None:
     pass
@@ -620,7 +522,7 @@ Examples:
 @click.option("--t1", type=FINITE, help="End time, s.")
 @click.option("--dt", type=FINITE, help="Uniform output interval, s (default: the --mtu-length table's times).")
 @click.option("--rtol", type=FINITE, default=1e-8, show_default=True, help="Relative tolerance of the integrator.")
-@click.option("--threads", type=_Threads(), help="Worker threads (default: all cores).")
+@click.option("--threads", type=Threads(), help="Worker threads (default: all cores).")
 @click.option("--outputs", "outputs", metavar="Q1,Q2,...", help="Only these quantities per muscle (e.g. activation,fiber_length,tendon_force; default: all).")
 @click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The trajectories (.sto, .csv or .parquet).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw a figure (.png, .pdf or .svg).")
@@ -628,9 +530,8 @@ Examples:
 @_formulation_option
 def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t0, t1, dt, rtol, threads, outputs, output,
              plot_path, quiet, formulation):
-    from .io.results import FORMATS, estimate_size, result_columns, write_result
+    from .io.results import FORMATS, estimate_size, require_format, result_columns, write_result
     from .io.trial import load_trial
-    from .simulation import SIM_OUTPUTS_OF
 
     out = check_output(output, tuple(FORMATS), "output table")
     png = check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
@@ -638,21 +539,9 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
                                                   "--mtu-speed": mtu_speed, "--initial-state": initial_state})
     if png is not None:
         _plot_module()
-    if out.suffix.lower() == ".parquet":
-        try:
-            import pandas  # noqa: F401
-            import pyarrow  # noqa: F401
-        except ImportError:
-            raise _fail(f"{out}: writing Parquet needs pandas and pyarrow: pip install 'thelen[pandas]'") from None
+    require_format(out)
     m = _read_model(model, formulation)
-    chosen = None
-    if outputs is not None:
-        chosen = [q.strip() for q in outputs.split(",") if q.strip()]
-        every = [q for f in m.formulations for q in SIM_OUTPUTS_OF[f]]
-        unknown = [q for q in chosen if q not in every]
-        if unknown or not chosen:
-            raise _fail(f"--outputs: {', '.join(unknown) or 'no quantity'} {'is not a quantity' if len(unknown) == 1 else 'are not quantities'}"
-                        f" of the simulation; they are {', '.join(dict.fromkeys(every))}")
+    chosen = None if outputs is None else [q.strip() for q in outputs.split(",") if q.strip()]
     wanted = None if chosen is None else list(dict.fromkeys(chosen + (["excitation", "tendon_force"] if png else [])))
     trial = load_trial(m, _value_or_path(excitation), _value_or_path(mtu_length), initial_state,
                        mtu_speed=_value_or_path(mtu_speed), muscles=_names(muscles) or None, t0=t0, t1=t1, dt=dt,
@@ -669,11 +558,6 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     with Progress(label, 1.0, enabled=not quiet) as bar:
         result = trial.simulate(rtol=rtol, threads=threads, progress=bar.update, batch_size=batch)
     wall = bar.elapsed
-    forms = trial.formulation
-    if len(set(forms.values())) == 1:
-        form_meta = "{} ({})".format(*next(iter(forms.values())))
-    else:
-        form_meta = "; ".join(f"{nm}: {f} ({why})" for nm, (f, why) in forms.items())
     cols = result_columns(result, names, chosen)
     size = estimate_size(cols, t, FORMATS[out.suffix.lower()])
     if not quiet:
@@ -690,7 +574,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
         sources = {"excitation": excitation, "mtu_length": mtu_length, "mtu_speed": mtu_speed}
         meta = {"thelen": __version__, "model": str(m.path),
                 **{k: (v if _as_number(v) is not None else str(Path(v))) for k, v in sources.items() if v is not None},
-                "initial_state": trial.initial_state, "formulation": form_meta, "rtol": f"{rtol:g}",
+                "initial_state": trial.initial_state, "formulation": trial.formulation_text(), "rtol": f"{rtol:g}",
                 **({"outputs": ",".join(chosen)} if chosen else {})}
         meta = {k: header_text(v) for k, v in meta.items()}
         with Progress(f"writing {out.name}", t.size, enabled=not quiet) as wbar:
@@ -699,16 +583,5 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
         files.publish()
 
     if not quiet:
-        st = result.stats
-        click.echo(f"simulated {n} muscle(s) of {m.path.name} over [{trial.t0:g}, {trial.t1:g}] s, {t.size} output times, "
-                   f"{int(np.sum(st['n_accepted']))} steps, {wall:.3f} s wall")
-        click.echo("formulation (why):")
-        click.echo(text.formulation_lines(m, names))
-        tf = np.atleast_2d(result.tendon_force) if "tendon_force" in result else None
-        lm, act = np.atleast_2d(result.fiber_length), np.atleast_2d(result.activation)
-        rows = [[nm, f"{tf[i].max():.1f}" if tf is not None else "-", f"{lm[i].min() * 1e3:.2f} .. {lm[i].max() * 1e3:.2f}",
-                 f"{act[i].min():.3f} .. {act[i].max():.3f}", forms[nm][0]] for i, nm in enumerate(names)]
-        click.echo(text.table(["muscle", "peak tendon force (N)", "fiber length (mm)", "activation", "formulation"], rows,
-                              "lrrrl"))
-        click.echo("assumed:\n" + "\n".join(f"  {a}" for a in trial.assumed))
+        click.echo("\n".join(text.simulation_summary(trial, result, wall)))
         click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))

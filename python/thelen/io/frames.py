@@ -1,7 +1,7 @@
 """pandas DataFrames and xarray DataArrays as tables of time series.
 
-pandas and xarray are optional (``pip install 'thelen[pandas]'``,
-``pip install 'thelen[sweep]'`` or ``pip install xarray``); they are imported
+pandas and xarray are optional (``pip install 'thelen[pandas]'``, which
+brings pyarrow for Parquet too, and ``pip install 'thelen[xarray]'``); they are imported
 only here, inside the functions, and a missing one is a
 :class:`~thelen.errors.MissingExtraError` naming the extra.
 
@@ -42,7 +42,7 @@ def xarray():
     try:
         import xarray as xr
     except ImportError:
-        raise MissingExtraError("this needs xarray: pip install 'thelen[pandas]' (or 'thelen[sweep]')") from None
+        raise MissingExtraError("this needs xarray: pip install 'thelen[xarray]'") from None
     return xr
 
 

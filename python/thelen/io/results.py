@@ -21,7 +21,7 @@ from __future__ import annotations
 import os
 import secrets
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -118,6 +118,19 @@ def output_format(path: str | os.PathLike) -> str:
     if suffix not in FORMATS:
         raise ValueError(f"{path}: the output table must end in {', '.join(FORMATS)}")
     return FORMATS[suffix]
+
+
+def require_format(path: str | os.PathLike) -> str:
+    """The format of the path (see :func:`output_format`), its packages checked: MissingExtraError
+    before any work when Parquet lacks pandas or pyarrow."""
+    fmt = output_format(path)
+    if fmt == "parquet":
+        try:
+            import pandas  # noqa: F401
+            import pyarrow  # noqa: F401
+        except ImportError:
+            raise MissingExtraError(f"{path}: writing Parquet needs pandas and pyarrow: pip install 'thelen[pandas]'") from None
+    return fmt
 
 
 def estimate_size(columns: Mapping[str, np.ndarray], t: np.ndarray, fmt: str) -> float:

@@ -64,7 +64,8 @@ TIME_TOL = 1e-8
 DEFAULT_DT = 1e-3
 
 #: How the arguments are named in messages (the command line names its options instead).
-ARGUMENTS = {k: k for k in ("model", "muscles", "excitation", "mtu_length", "mtu_speed", "initial_state", "t0", "t1", "dt", "t")}
+ARGUMENTS = {k: k for k in ("model", "muscles", "excitation", "mtu_length", "mtu_speed", "initial_state", "t0", "t1", "dt", "t",
+                            "outputs")}
 
 
 # -- tables: files, StoTables, DataFrames, DataArrays -------------------------------------------------
@@ -398,6 +399,13 @@ class Trial:
         return (f"Trial({len(self.names)} muscle(s) of {self.model.path.name} [{_listing(self.names, 5)}] "
                 f"({', '.join(forms)}), {self.t.size} output times in [{self.t0:g}, {self.t1:g}] s)")
 
+    def formulation_text(self) -> str:
+        """``opensim4 (why)`` when every muscle has one formulation, else ``NAME: formulation (why); ...``."""
+        forms = self.formulation
+        if len(set(forms.values())) == 1:
+            return "{} ({})".format(*next(iter(forms.values())))
+        return "; ".join(f"{nm}: {f} ({why})" for nm, (f, why) in forms.items())
+
     def batches(self, size: int | None = None) -> list[tuple[np.ndarray, Any, Signal, Signal]]:
         """The groups, each split into batches of at most ``size`` muscles (default: whole groups).
         Each muscle is its own adaptive solve: it gets the same numbers in any batch."""
@@ -596,6 +604,15 @@ def load_trial(
         k = sum(1 for nm in names if m.assumed.get(nm))
         assumed.append(f"parameters: {k} muscle(s) have values the model file does not give (defaults; see "
                        "OsimModel.assumed and assumed_reason).")
+
+    if outputs is not None:
+        outputs = [outputs] if isinstance(outputs, str) else list(outputs)
+        every = list(dict.fromkeys(q for f in by_form for q in SIM_OUTPUTS_OF[f]))
+        unknown = [q for q in outputs if q not in every]
+        if unknown or not outputs:
+            raise ValueError(f"{arg['outputs']}: {', '.join(map(str, unknown)) or 'no quantity'} "
+                             f"{'is not a quantity' if len(unknown) == 1 else 'are not quantities'} of the simulation; "
+                             f"they are {', '.join(every)}")
 
     # excitations: [(indices, params, Signal)], one batch per formulation and kind of control
     groups: list[tuple[np.ndarray, Any, Signal]] = []
