@@ -241,4 +241,7 @@ def test_write_sto_reports_rows_written(tmp_path):
     seen = []
     t = np.linspace(0, 1, 4500)
     write_sto(tmp_path / "x.sto", (t, {"a": t}), progress=lambda done, total: seen.append((done, total)))
-    assert seen == [(2000, 4500), (4000, 4500), (4500, 4500)]
+    assert seen[-1] == (4500, 4500) and len(seen) == 1 and all(b > a for a, b in zip(seen, seen[1:]))
+    seen.clear()
+    write_sto(tmp_path / "y.sto", (t[:200], {f"c{j}": t[:200] for j in range(999)}), progress=lambda d, n: seen.append(d))
+    assert seen == list(range(100, 201, 100))

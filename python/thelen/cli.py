@@ -103,7 +103,7 @@ def _plot_module():
 
 
 def _mb(nbytes: float) -> str:
-    return f"{nbytes / 1e6:.1f} MB" if nbytes < 1e9 else f"{nbytes / 1e9:.2f} GB"
+    return f"{nbytes / 1e3:.0f} kB" if nbytes < 1e6 else f"{nbytes / 1e6:.1f} MB" if nbytes < 1e9 else f"{nbytes / 1e9:.2f} GB"
 
 
 # -- the group -------------------------------------------------------------------------------------
@@ -551,12 +551,14 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
         click.echo(f"thelen: note: t0 = {trial.t0:g} s is not a row of {initial_state}; initial state "
                    f"{trial.initial_state.split(', ', 1)[1]}", err=True)
 
-    # many muscles: batches of whole lanes, so that the bar moves (each muscle's numbers do not depend on its batch)
+    # on a terminal, many muscles run in up to 8 equal batches of whole lanes so that the bar moves (each muscle's
+    # numbers do not depend on its batch; the batches cost ~10-20% of the wall time, so only when the bar is shown)
     lanes = 8 * (threads or os.cpu_count() or 1)
-    batch = max(lanes, -(-n // 20)) if n > lanes else None
     label = f"simulating {n} muscle{'s' if n != 1 else ''} over [{trial.t0:g}, {trial.t1:g}] s"
     with Progress(label, 1.0, enabled=not quiet) as bar:
-        result = trial.simulate(rtol=rtol, threads=threads, progress=bar.update, batch_size=batch)
+        batches = max(1, min(8, n // lanes)) if bar.enabled else 1
+        result = trial.simulate(rtol=rtol, threads=threads, progress=bar.update,
+                                batch_size=-(-n // batches) if batches > 1 else None)
     wall = bar.elapsed
     cols = result_columns(result, names, chosen)
     size = estimate_size(cols, t, FORMATS[out.suffix.lower()])

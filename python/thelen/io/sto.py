@@ -528,7 +528,7 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = 
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write("\n".join(header) + "\n")
             total = len(rows)
-            block = 2000
+            block = max(1, 100_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~0.1 s of formatting each
             for start in range(0, total, block):
                 lines = "".join(_format_row(row) + "\n" for row in rows[start : start + block])
                 f.write(lines if sep == "\t" else lines.replace("\t", sep))
