@@ -137,3 +137,11 @@ def test_missing_pandas_names_the_extra(monkeypatch, result):
     monkeypatch.setitem(sys.modules, "xarray", None)
     with pytest.raises(MissingExtraError, match="xarray"):
         result.to_xarray()
+
+
+def test_one_muscle_results_too():
+    r = thelen.simulate(thelen.MuscleParams(), np.linspace(0, 0.1, 11), 0.5, 0.3, names=["m"])
+    df = r.to_pandas(outputs=["tendon_force"])
+    assert list(df.columns) == ["/forceset/m/tendon_force"] and len(r.to_pandas().columns) == len(thelen.SIM_OUTPUTS)
+    pytest.importorskip("xarray")
+    assert r.to_xarray()["tendon_force"].shape == (1, 11)

@@ -245,3 +245,24 @@ def test_write_sto_reports_rows_written(tmp_path):
     seen.clear()
     write_sto(tmp_path / "y.sto", (t[:200], {f"c{j}": t[:200] for j in range(999)}), progress=lambda d, n: seen.append(d))
     assert seen == list(range(100, 201, 100))
+
+
+def test_signals_and_arrays_shared_or_per_muscle():
+    shared = thelen.Signal.linear([0.0, 1.0], [0.1, 1.5])
+    with pytest.raises(ValueError, match="excitation of 'every muscle' at t = 1 s is 1.5"):
+        load_trial(ARM, shared, 0.3)
+    one_row = load_trial(ARM, thelen.Signal.linear([0.0, 1.0], [[0.1, 0.5]]), 0.3, t1=0.1).simulate()
+    assert one_row.activation.shape == (6, 101) and np.array_equal(one_row.excitation[0], one_row.excitation[5])
+    names = read_osim(ARM).names
+    with pytest.raises(ValueError, match="excitation of 'BRA' is 2.0"):
+        load_trial(ARM, np.array([0.1, 0.2, 0.3, 0.4, 0.5, 2.0]), 0.3, muscles=names)
+    per = load_trial(ARM, np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]), 0.3, muscles=names[::-1], t1=0.05).simulate()
+    assert per.names == names[::-1] and per.excitation[0, 0] == 0.1 and per.excitation[5, 0] == 0.6
+
+
+def test_cli_outputs_with_a_plot_still_draw_it(tmp_path):
+    pytest.importorskip("matplotlib")
+    out, png = tmp_path / "o.sto", tmp_path / "o.png"
+    run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
+        "--outputs", "fiber_length", "-o", out, "--plot", png, "-q")
+    assert read_sto(out).labels == ["/forceset/TRIlong/fiber_length"] and png.stat().st_size > 10_000

@@ -708,8 +708,9 @@ def load_trial(
             if not (np.isfinite(v).all() and (not unit or ((v >= 0) & (v <= 1)).all())):
                 if sig.kind == "constant" and sig.n_muscles is None:
                     raise ValueError(f"{arg['excitation']} must be {'in [0, 1]' if unit else 'finite'}, got {float(v.reshape(-1)[0]):g}")
-                _check_range(arg["excitation"], np.atleast_1d(v) if v.ndim < 2 else v, [names[i] for i in fidx],
-                             sub.times, unit)
+                if sub.n_muscles is None:  # one signal shared by every muscle
+                    _check_range(arg["excitation"], v.reshape(1, -1), ["every muscle"], sub.times, unit)
+                _check_range(arg["excitation"], v, [names[i] for i in fidx], sub.times, unit)
             groups.append((fidx, m.params([names[i] for i in fidx]), sub))
 
     # muscle-tendon lengths
@@ -871,11 +872,14 @@ def _signal_input(x: Any, arg: str, names: Sequence[str], chosen: bool, assumed:
             raise ValueError(f"{arg}: values must be finite, got {float(arr[np.argmax(bad)])!r} at index {int(np.argmax(bad))}")
         sig = Signal.constant(arr)
     rows = sig.n_muscles
-    if rows is None or rows == 1 and len(names) != 1 and sig.kind != "constant":
+    if rows is None:
         return sig
+    if rows == 1 and len(names) != 1:
+        return sig.row(0)  # one row: shared by every muscle
     if rows != len(names):
         raise ValueError(f"{arg}: has {rows} rows, but the trial has {len(names)} muscles ({_listing(names)})")
-    _positional(x, arg, names, chosen, assumed)
+    if len(names) > 1:
+        _positional(x, arg, names, chosen, assumed)
     return sig
 
 
