@@ -29,7 +29,7 @@ from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
 from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail, one_line as _one_line
 from .io.sto import header_text
-from .io.trial import mtu_length_table, mtu_speed_rows, name_index
+from .io.align import mtu_length_table, mtu_speed_rows, name_index
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
 

@@ -44,144 +44,21 @@ are the same time (OpenSim writes 8 decimals).
 from __future__ import annotations
 
 import math
-import os
-import re
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import FileFormatError, NameMismatchError, UnknownMuscleError
+from ..errors import FileFormatError, UnknownMuscleError
 from ..signal import Signal
+from .align import (ARGUMENTS, TIME_TOL, _is_frame, _is_path, _listing, _mismatch, _unused, _where, by_name,
+                    mtu_length_table, mtu_speed_rows, muscle_columns, name_index, read_table)
 from .sto import StoTable
 
-__all__ = ["Trial", "load_trial", "TIME_TOL", "DEFAULT_DT", "read_table", "muscle_columns"]
+__all__ = ["Trial", "load_trial", "merge_results", "TIME_TOL", "DEFAULT_DT"]
 
-#: Times closer than this (s) are the same time: OpenSim writes 8 decimals by default, and the same
-#: instant appears as 0.83 in one file and 0.83000000000000007 in another.
-TIME_TOL = 1e-8
 #: The default output interval (s) when no muscle-tendon length table gives the times.
 DEFAULT_DT = 1e-3
-
-#: How the arguments are named in messages (the command line names its options instead).
-ARGUMENTS = {k: k for k in ("model", "muscles", "excitation", "mtu_length", "mtu_speed", "initial_state", "t0", "t1", "dt", "t",
-                            "outputs")}
-
-
-# -- tables: files, StoTables, DataFrames, DataArrays -------------------------------------------------
-def _is_path(x: Any) -> bool:
-    return isinstance(x, (str, os.PathLike))
-
-
-def _is_frame(x: Any) -> bool:
-    mod = type(x).__module__ or ""
-    return mod.startswith(("pandas", "xarray"))
-
-
-def read_table(source: Any, what: str) -> StoTable:
-    """A table from a ``.sto``/``.mot`` path, a StoTable, a pandas DataFrame or an xarray DataArray."""
-    from .frames import table_from_frame
-    from .sto import read_sto
-
-    if isinstance(source, StoTable):
-        return source
-    if _is_path(source):
-        p = Path(source)
-        if not p.exists():
-            raise FileFormatError(f"{p}: no such file ({what})")
-        if p.is_dir():
-            raise FileFormatError(f"{p}: is a directory, expected a file ({what})")
-        return read_sto(p)
-    if _is_frame(source):
-        return table_from_frame(source, what)
-    raise TypeError(f"{what}: expected a file path, a StoTable, a pandas DataFrame or an xarray DataArray, got {type(source).__name__}")
-
-
-def _where(table: StoTable) -> str:
-    return str(table.path) if table.path is not None else table.name or "the table"
-
-
-def _listing(items: Sequence[str], most: int = 12) -> str:
-    items = list(items)
-    return ", ".join(items[:most]) + (f", ... ({len(items)} in all)" if len(items) > most else "")
-
-
-def _mismatch(where: str, first: Exception, names: Sequence[str], theirs: Sequence[str], side: str) -> NameMismatchError:
-    """A NameMismatchError: the first muscle's own message, then the names on both sides."""
-    text = str(first).rstrip(".")
-    err = NameMismatchError(f"{text}. The trial's muscles: {_listing(names)}; {side}: {_listing(theirs)}")
-    err.where, err.muscles, err.available = where, list(names), list(theirs)
-    return err
-
-
-def muscle_columns(table: StoTable, names: Sequence[str], quantity: str | None = None,
-                   also: str | None = None) -> tuple[np.ndarray, list[str]]:
-    """((N, T) values, labels) of each muscle's column (see StoTable.muscle_label); ``also`` is a
-    second quantity tried when the first is missing (``length`` for MuscleAnalysis tables)."""
-    labels = []
-    for n in names:
-        try:
-            label = table.muscle_label(n, quantity)
-        except FileFormatError as first:
-            try:
-                if also is None:
-                    raise
-                label = table.muscle_label(n, also)
-            except FileFormatError:
-                raise _mismatch(_where(table), first, names, table.labels, "its columns") from None
-        labels.append(label)
-    cols = np.array([table.data[:, table.labels.index(lab)] for lab in labels]).reshape(len(names), table.time.size)
-    return cols, labels
-
-
-def _unused(table_labels: Sequence[str], used: Sequence[str]) -> list[str]:
-    u = set(used)
-    return [x for x in table_labels if x not in u]
-
-
-def mtu_length_table(source: Any, names: Sequence[str], arg: str = "mtu_length") -> tuple[StoTable, np.ndarray]:
-    """(table, (N, T) lengths) of a muscle-tendon length table with a column per muscle, checked > 0."""
-    table = read_table(source, "the muscle-tendon lengths")
-    arr, _ = muscle_columns(table, names, None, "length")
-    if table.time.size < 2:
-        raise FileFormatError(f"{_where(table)}: needs at least 2 rows, has {table.time.size}")
-    bad = ~np.isfinite(arr) | (arr <= 0)
-    if bad.any():
-        i, j = (int(x) for x in np.argwhere(bad)[0])
-        raise FileFormatError(f"{_where(table)}: muscle-tendon length of {names[i]!r} at t = {table.time[j]:g} s "
-                              f"(row {j}) is {float(arr[i, j])!r} (must be > 0 m)")
-    return table, arr
-
-
-def mtu_speed_rows(source: Any, names: Sequence[str], lengths: StoTable | None, arg: Mapping[str, str] = ARGUMENTS) -> Any:
-    """The muscle-tendon speeds: 0.0 (none), a value, or (N, T) at the rows of the length table."""
-    if source is None:
-        return 0.0
-    if isinstance(source, (int, float, np.number)) and not isinstance(source, bool):
-        if not np.isfinite(source):
-            raise ValueError(f"{arg['mtu_speed']} must be finite, got {source!r}")
-        return float(source)
-    if lengths is None:
-        raise ValueError(f"{arg['mtu_speed']} FILE.sto needs a {arg['mtu_length']} table (with its rows)")
-    st = read_table(source, "the muscle-tendon speeds")
-    if st.time.size != lengths.time.size or np.abs(st.time - lengths.time).max() > TIME_TOL:
-        raise FileFormatError(f"{_where(st)}: its times are not those of {_where(lengths)} ({arg['mtu_speed']} needs "
-                              f"the rows of {arg['mtu_length']})")
-    arr, _ = muscle_columns(st, names, None, "speed")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i, j = (int(x) for x in np.argwhere(bad)[0])
-        raise FileFormatError(f"{_where(st)}: muscle-tendon speed of {names[i]!r} at t = {st.time[j]:g} s (row {j}) is "
-                              f"{float(arr[i, j])!r} (must be finite)")
-    return arr
-
-
-def name_index(message: str, names: Sequence[str]) -> str:
-    """Replace a leading 'at index (i, ...)' muscle index in a core message by the muscle's name, where it is clear."""
-    mt = re.search(r"at index \((\d+)", message) or re.search(r"at index (\d+)", message)
-    if mt and int(mt.group(1)) < len(names):
-        return f"muscle {names[int(mt.group(1))]!r}: {message}"
-    return message
 
 
 # -- excitations ---------------------------------------------------------------------------------------
@@ -229,27 +106,6 @@ def _stack_controls(where: str, sigs: list[Signal], names: Sequence[str], unit: 
         return (Signal.steps if kind == "steps" else Signal.linear)(times, vals)
     except ValueError as exc:
         raise ValueError(f"{where}: the controls on their common nodes: {exc}") from None
-
-
-def _by_name(where: str, signals: Mapping[str, Any], names: Sequence[str], quantity: str | None = None,
-             also: str | None = None) -> list[Any]:
-    """Each muscle's entry of a {label: value} mapping (labels in OpenSim's forms, see muscle_columns)."""
-    labels = [str(k) for k in signals]
-    table = StoTable(np.zeros(0), np.zeros((0, len(labels))), labels, name=where)
-    keys = dict(zip(labels, signals))
-    out = []
-    for n in names:
-        try:
-            label = table.muscle_label(n, quantity)
-        except FileFormatError as first:
-            try:
-                if also is None:
-                    raise
-                label = table.muscle_label(n, also)
-            except FileFormatError:
-                raise _mismatch(where, first, names, labels, "its names") from None
-        out.append(signals[keys[label]])
-    return out
 
 
 def _positional(x: Any, arg: str, names: Sequence[str], chosen: bool, assumed: list[str]) -> None:
@@ -553,16 +409,61 @@ def load_trial(
     range), MemoryError (a result beyond the memory limit), before any
     simulation.
     """
-    from ..simulation import equilibrium_fiber_length
-    from ..errors import EquilibriumError
-    from .controls import read_controls
+    arg = {**ARGUMENTS, **(argument_names or {})}
+    c = _Context(_model(model, formulation, arg), arg)
+    c.choose(muscles)
+    outputs = _check_outputs(c, outputs)
+    groups = _excitations(c, excitation)
+    mtu_of, mtu_table = _lengths(c, mtu_length, mtu_speed)
+    t_out, final = _times(c, groups, mtu_of, mtu_table, t0, t1, dt, t, outputs)
+    a0, l0, how = _start(c, initial_state, final, float(t_out[0]))
+    return Trial(c.m, c.names, c.forms, t_out, final, a0, l0, how, c.sources, c.assumed,
+                 None if outputs is None else tuple(outputs))
+
+
+class _Context:
+    """What the steps of load_trial share: the model, the muscles, the argument names, what was assumed."""
+
+    def __init__(self, m, arg: Mapping[str, str]) -> None:
+        self.m, self.arg = m, arg
+        self.assumed: list[str] = []
+        self.sources: dict[str, str] = {}
+
+    def choose(self, muscles: Sequence[str] | str | None) -> None:
+        """The muscles (default: all, in file order), their formulations, and the sentences about them."""
+        m, arg, assumed = self.m, self.arg, self.assumed
+        chosen = muscles is not None and len(muscles) > 0
+        if isinstance(muscles, str):
+            muscles = [muscles]
+        names = list(muscles) if chosen else m.names
+        for nm in names:
+            m[nm]  # UnknownMuscleError naming the model and the available muscles
+        dup = next((nm for nm in names if names.count(nm) > 1), None)
+        if dup is not None:
+            raise ValueError(f"{arg['muscles']} {dup!r} is given twice")
+        if not chosen:
+            assumed.append(f"muscles: all {len(names)} Thelen 2003 muscles of {m.path.name}, in file order.")
+        n = len(names)
+        forms = {nm: m.formulation[nm] for nm in names}
+        by_form: dict[str, list[int]] = {}
+        for i, nm in enumerate(names):
+            by_form.setdefault(m[nm].formulation, []).append(i)
+        for f, idx in by_form.items():
+            whys = sorted({forms[names[i]][1] for i in idx})
+            who = f"all {len(idx)} muscles" if len(idx) == n else f"{len(idx)} muscles ({_listing([names[i] for i in idx], 4)})"
+            assumed.append(f"formulation: {f} for {who} ({'; '.join(whys)}).")
+        if any(m.assumed.get(nm) for nm in names):
+            k = sum(1 for nm in names if m.assumed.get(nm))
+            assumed.append(f"parameters: {k} muscle(s) have values the model file does not give (defaults; see "
+                           "OsimModel.assumed and assumed_reason).")
+
+        self.names, self.chosen, self.forms, self.by_form, self.n = names, chosen, forms, by_form, n
+
+
+def _model(model: Any, formulation: str | None, arg: Mapping[str, str]):
+    """The OsimModel of a path (read as ``formulation``) or the model itself; it must have Thelen muscles."""
     from .osim import OsimModel, read_osim
 
-    arg = {**ARGUMENTS, **(argument_names or {})}
-    assumed: list[str] = []
-    sources: dict[str, str] = {}
-
-    # the model and its muscles
     if isinstance(model, OsimModel):
         if formulation is not None:
             raise ValueError(f"{arg['model']}: formulation= needs a model file (read_osim(path, formulation=...)), "
@@ -580,31 +481,15 @@ def load_trial(
     if not m.muscles:
         others = ", ".join(f"{n} ({tp})" for n, tp in m.skipped[:8]) or "no forces"
         raise FileFormatError(f"{m.path}: the model has no Thelen2003Muscle (it has {others})")
-    chosen = muscles is not None and len(muscles) > 0
-    if isinstance(muscles, str):
-        muscles = [muscles]
-    names = list(muscles) if chosen else m.names
-    for nm in names:
-        m[nm]  # UnknownMuscleError naming the model and the available muscles
-    dup = next((nm for nm in names if names.count(nm) > 1), None)
-    if dup is not None:
-        raise ValueError(f"{arg['muscles']} {dup!r} is given twice")
-    if not chosen:
-        assumed.append(f"muscles: all {len(names)} Thelen 2003 muscles of {m.path.name}, in file order.")
-    n = len(names)
-    forms = {nm: m.formulation[nm] for nm in names}
-    by_form: dict[str, list[int]] = {}
-    for i, nm in enumerate(names):
-        by_form.setdefault(m[nm].formulation, []).append(i)
-    for f, idx in by_form.items():
-        whys = sorted({forms[names[i]][1] for i in idx})
-        who = f"all {len(idx)} muscles" if len(idx) == n else f"{len(idx)} muscles ({_listing([names[i] for i in idx], 4)})"
-        assumed.append(f"formulation: {f} for {who} ({'; '.join(whys)}).")
-    if any(m.assumed.get(nm) for nm in names):
-        k = sum(1 for nm in names if m.assumed.get(nm))
-        assumed.append(f"parameters: {k} muscle(s) have values the model file does not give (defaults; see "
-                       "OsimModel.assumed and assumed_reason).")
+    if not m.muscles:
+        others = ", ".join(f"{n} ({tp})" for n, tp in m.skipped[:8]) or "no forces"
+        raise FileFormatError(f"{m.path}: the model has no Thelen2003Muscle (it has {others})")
+    return m
 
+
+def _check_outputs(c: _Context, outputs: Sequence[str] | str | None) -> list[str] | None:
+    """The outputs asked for, each a quantity of one of the trial's formulations."""
+    arg, by_form = c.arg, c.by_form
     if outputs is not None:
         outputs = [outputs] if isinstance(outputs, str) else list(outputs)
         every = list(dict.fromkeys(q for f in by_form for q in SIM_OUTPUTS_OF[f]))
@@ -614,7 +499,14 @@ def load_trial(
                              f"{'is not a quantity' if len(unknown) == 1 else 'are not quantities'} of the simulation; "
                              f"they are {', '.join(every)}")
 
-    # excitations: [(indices, params, Signal)], one batch per formulation and kind of control
+    return outputs
+
+
+def _excitations(c: _Context, excitation: Any) -> list[tuple[np.ndarray, Any, Signal]]:
+    """[(indices, params, Signal)]: one batch per formulation and kind of control; (the input's name)."""
+    from .controls import control_name, read_controls
+
+    m, arg, names, by_form, chosen, assumed, sources = c.m, c.arg, c.names, c.by_form, c.chosen, c.assumed, c.sources
     groups: list[tuple[np.ndarray, Any, Signal]] = []
     exc_where = arg["excitation"]
     exc_kind = None
@@ -637,8 +529,6 @@ def load_trial(
         sources["excitation"] = str(exc_table.path) if exc_table.path is not None else type(excitation).__name__
     if controls is not None:
         if exc_kind == "controls":
-            from .controls import control_name
-
             sig_of = []
             for nm in names:
                 try:
@@ -648,7 +538,7 @@ def load_trial(
                                     "its controls") from None
             used = [control_name(controls, nm) for nm in names]
         else:
-            vals = _by_name(exc_where, controls, names, "excitation")
+            vals = by_name(exc_where, controls, names, "excitation")
             sig_of = [v if isinstance(v, Signal) else Signal.constant(v) for v in vals]
             used = []
         kinds = sorted({s.kind for s in sig_of if s.kind != "constant"})
@@ -713,7 +603,13 @@ def load_trial(
                 _check_range(arg["excitation"], v, [names[i] for i in fidx], sub.times, unit)
             groups.append((fidx, m.params([names[i] for i in fidx]), sub))
 
-    # muscle-tendon lengths
+    c.exc_where = exc_where
+    return groups
+
+
+def _lengths(c: _Context, mtu_length: Any, mtu_speed: Any):
+    """(mtu_of(indices[, times]) -> the Signal of those muscles, the length table or None)."""
+    arg, names, chosen, assumed, sources = c.arg, c.names, c.chosen, c.assumed, c.sources
     mtu_table = None
     speeds = None
     mtu_cols = None
@@ -741,7 +637,7 @@ def load_trial(
         if mtu_speed is not None:
             raise ValueError(f"{arg['mtu_speed']} needs a {arg['mtu_length']} table (a constant length has speed 0)")
         if isinstance(mtu_length, Mapping):
-            vals = _by_name(f"{arg['mtu_length']} (a dict)", mtu_length, names, None, "length")
+            vals = by_name(f"{arg['mtu_length']} (a dict)", mtu_length, names, None, "length")
             if all(not isinstance(v, Signal) for v in vals):
                 msig = Signal.constant(np.array([float(v) for v in vals]))
             elif all(isinstance(v, Signal) and v.kind == vals[0].kind and v.times is not None
@@ -768,7 +664,12 @@ def load_trial(
             assumed.append(f"mtu_length: {sources['mtu_length']} m for every muscle, constant (speed 0).")
         mtu_of = lambda idx, times=None: _rows(msig, idx)  # noqa: E731
 
-    # the span and the output times
+    return mtu_of, mtu_table
+
+
+def _times(c: _Context, groups, mtu_of, mtu_table, t0, t1, dt, t, outputs):
+    """(output times, the batches with their signals' ends moved onto t0/t1 within TIME_TOL)."""
+    arg, n, assumed, exc_where = c.arg, c.n, c.assumed, c.exc_where
     natural = mtu_table.time if mtu_table is not None else None
     inputs: list[tuple[str, Signal]] = [(exc_where, sig) for _, _, sig in groups if sig.times is not None]
     mtu_all = mtu_of(np.arange(n))
@@ -813,7 +714,15 @@ def load_trial(
     for idx, pg, sig in groups:
         final.append((idx, pg, _cover(sig, t0, t1), _cover(mtu_of(idx), t0, t1, lambda times, idx=idx: mtu_of(idx, times))))
 
-    # the initial state
+    return t_out, final
+
+
+def _start(c: _Context, initial_state: Any, final, t0: float) -> tuple[np.ndarray, np.ndarray, str]:
+    """(activation, fiber length, where they come from) at t0."""
+    from ..errors import EquilibriumError
+    from ..simulation import equilibrium_fiber_length
+
+    names, forms, n, assumed, sources = c.names, c.forms, c.n, c.assumed, c.sources
     if initial_state is not None:
         a0, l0, how = _initial_state(initial_state, names, t0, [forms[nm][0] == "opensim2" for nm in names])
         sources["initial_state"] = how
@@ -830,8 +739,9 @@ def load_trial(
                 raise EquilibriumError(f"initial fiber length at t0 = {t0:g} s: {name_index(str(exc), [names[i] for i in idx])}") from None
         how = "activation = excitation at t0, fiber length = isometric equilibrium"
         assumed.append(f"initial state: {how}.")
-    return Trial(m, names, forms, t_out, final, a0, l0, how, sources, assumed,
-                 None if outputs is None else tuple(outputs))
+    return a0, l0, how
+
+
 
 
 def _n_outputs(groups, outputs) -> int:
