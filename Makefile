@@ -40,6 +40,7 @@ bench: setup
 	$(PY) benchmarks/bench_evaluate.py --rust
 	$(PY) benchmarks/bench_simulate.py
 	$(PY) benchmarks/bench_opensim4.py
+	$(PY) benchmarks/bench_trial.py
 
 clean:
 	rm -rf $(VENV) target

@@ -444,7 +444,8 @@ Simulate the muscles of MODEL.osim and write their trajectories to OUT.sto
 thelen.io.load_trial(MODEL, excitation=..., mtu_length=..., ...).simulate().
 
 \b
-Inputs, per muscle (all muscles run as one parallel batch):
+Inputs, per muscle, matched to the muscles by name (any of OpenSim's labels;
+all muscles run as one parallel batch):
   --excitation   a controls file: OpenSim ControlSet .xml (CMC's *_controls.xml;
                  use_steps=true is a step function, node i+1's value on
                  (t_i, t_i+1]; otherwise linear) or a .sto table with a column
