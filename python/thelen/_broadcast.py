@@ -66,6 +66,22 @@ def param_columns(params: BaseParams, shape: tuple[int, ...]) -> list[np.ndarray
     return cols
 
 
+_VECTORS: dict[int, tuple[BaseParams, np.ndarray]] = {}
+
+
+def param_vector(params: BaseParams) -> np.ndarray:
+    """The fields of one muscle (scalar parameters) as one (F,) array in field order (cached)."""
+    hit = _VECTORS.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit[1]
+    vals = params._values
+    vec = np.array([float(vals[k]) for k in params.FIELDS])
+    if len(_VECTORS) > 256:
+        _VECTORS.clear()
+    _VECTORS[id(params)] = (params, vec)
+    return vec
+
+
 #: The most worker threads a call may ask for (4 per core; thread pools are
 #: built once per count and reused).
 from ._core import MAX_THREADS  # noqa: E402
@@ -80,17 +96,6 @@ def check_threads(threads: Any) -> int | None:
     if not 1 <= int(threads) <= MAX_THREADS:
         raise ValueError(f"threads must be in [1, {MAX_THREADS}] (4 per core), got {int(threads)}")
     return int(threads)
-
-
-def state_error(exc: ValueError, shape: tuple[int, ...]) -> ValueError:
-    """Turn the core's ValueError(message, flat_index) into one that names the index."""
-    if len(exc.args) == 2 and isinstance(exc.args[1], int):
-        msg, flat = exc.args
-        if shape:
-            idx = tuple(int(i) for i in np.unravel_index(flat, shape))
-            return ValueError(f"{msg} (at index {idx})")
-        return ValueError(msg)
-    return exc
 
 
 def _physical_memory() -> int:
@@ -124,6 +129,8 @@ def check_result_size(n_values: int, what: str) -> None:
     MAX_RESULT_BYTES or 3/4 of the address-space limit, before any work
     (an allocation that fails anyway later is NumPy's MemoryError)."""
     need = 8 * n_values
+    if need < 1 << 26:  # under 64 MiB: no limit a running interpreter lives under is that tight
+        return
     limit = min(MAX_RESULT_BYTES, 0.75 * _address_space_limit())
     if need > limit:
         raise MemoryError(

@@ -16,7 +16,19 @@ import secrets
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-__all__ = ["check_output", "same_file", "refuse_overwriting_inputs", "PendingFiles"]
+__all__ = ["check_input", "check_output", "same_file", "refuse_overwriting_inputs", "PendingFiles"]
+
+
+def check_input(path: str | os.PathLike, what: str) -> Path:
+    """An input path that exists and is a file, else FileFormatError naming it and what it is for."""
+    from .errors import FileFormatError
+
+    p = Path(path)
+    if not p.exists():
+        raise FileFormatError(f"{p}: no such file ({what})")
+    if p.is_dir():
+        raise FileFormatError(f"{p}: is a directory, expected a file ({what})")
+    return p
 
 
 def check_output(path: str | None, suffixes: tuple[str, ...], what: str) -> Path | None:

@@ -52,16 +52,15 @@ def groups_by_formulation(model, names: Sequence[str]) -> list[tuple[str, np.nda
     return [(f, np.array(idx)) for f, idx in order.items()]
 
 
-#: Short names and units of the parameters in ``thelen info``'s table.
-SHORT = {
-    "max_isometric_force": ("F0", "N"), "optimal_fiber_length": ("l0", "m"), "tendon_slack_length": ("lTs", "m"),
-    "pennation_angle_at_optimal": ("alpha0", "deg"), "activation_time_constant": ("tau_act", "s"),
-    "deactivation_time_constant": ("tau_deact", "s"), "vmax": ("Vmax", "l0/s"), "vmax0": ("Vmax0", "l0/s"),
-    "fmax_tendon_strain": ("eps0T", ""), "fmax_muscle_strain": ("eps0M", ""), "kshape_active": ("gamma", ""),
-    "kshape_passive": ("kPE", ""), "damping": ("damping", ""), "af": ("Af", ""), "flen": ("Flen", ""),
-    "max_contraction_velocity": ("vmax", "l0/s"), "minimum_activation": ("a_min", ""),
-    "fv_linear_extrap_threshold": ("fv_thresh", ""), "maximum_pennation_angle": ("phi_max", "deg"),
-}
+def _short_table() -> dict[str, tuple[str, str]]:
+    from .params import FIELD_INFO, FIELD_INFO_OPENSIM4
+
+    return {name: (f.symbol, "deg" if f.unit == "rad" else f.unit)
+            for table in (FIELD_INFO, FIELD_INFO_OPENSIM4) for name, f in table.items()}
+
+
+#: Each parameter's symbol and the unit it is shown in (the core's table; angles in degrees).
+SHORT = _short_table()
 
 
 def _fmt(field: str, v: float) -> str:

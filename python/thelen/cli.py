@@ -1,7 +1,7 @@
 """The ``thelen`` command line (also ``python -m thelen``): a thin layer over the library.
 
-Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``;
-``thelen COMMAND --help`` explains each. ``simulate`` is
+Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``,
+``compare``, ``mtu-lengths``; ``thelen COMMAND --help`` explains each. ``simulate`` is
 :func:`thelen.io.load_trial` then :meth:`Trial.simulate` then
 :func:`thelen.io.results.write_result`. Every problem with the input ends
 the run with one line ``thelen: error: ...`` on stderr and exit status 1 (2
@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from . import _text as text
-from ._outputs import PendingFiles, check_output, refuse_overwriting_inputs
+from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
 from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail, one_line as _one_line
@@ -128,6 +128,8 @@ Start here:
   thelen equilibrium MODEL.osim --activation 0.5 --mtu-length 0.3
   thelen simulate MODEL.osim --excitation controls.xml \\
       --mtu-length MuscleAnalysis_Length.sto -o out.sto --plot out.png
+  thelen mtu-lengths MODEL.osim ik.mot -o lengths.sto --speed-output speeds.sto
+  thelen compare out.sto opensim_states.sto --plot compare.png
 
 Run 'thelen COMMAND --help' for the details and more examples of a command.
 Units are SI throughout: s, m, N, rad.
@@ -431,7 +433,7 @@ def _equilibrium(params, activation, mtu, speed, method, names, table):
             out = equilibrium_fiber_length(params, activation, mtu, speed, method=method)
     except EquilibriumError as exc:
         where = f"{table.path}: " if table is not None else ""
-        raise _fail(f"{where}{name_index(str(exc), names)}") from None
+        raise _fail(f"{where}{name_index(exc, names)}") from None
     for w in caught:
         click.echo(f"thelen: note: {', '.join(names)}: {_one_line(str(w.message))}", err=True)
     return out
@@ -491,7 +493,9 @@ and rtol in its header), a .csv (a header line, then rows) or a .parquet
 SI units); --outputs a,b,c writes only those. The size is estimated and
 printed before writing (a warning above 100 MB). Written only after a
 successful run (atomically); --plot draws excitation, activation, fiber
-length and tendon force. On a terminal a progress bar shows the muscles
+length and tendon force (one panel per quantity up to 6 muscles, else a grid
+of small panels, one cell per muscle), with --reference's traces overlaid.
+On a terminal a progress bar shows the muscles
 simulated (in batches, when there are many) and the rows written, with the
 time left; -q silences it and the summary.
 
@@ -527,21 +531,28 @@ Examples:
 @click.option("--outputs", "outputs", metavar="Q1,Q2,...", help="Only these quantities per muscle (e.g. activation,fiber_length,tendon_force; default: all).")
 @click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The trajectories (.sto, .csv or .parquet).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw a figure (.png, .pdf or .svg).")
+@click.option("--reference", "references", multiple=True, metavar="FILE.sto",
+              help="With --plot: overlay these traces (e.g. OpenSim's *_states.sto, CMC's *_Actuation_force.sto; repeat); "
+                   "'thelen compare' gives the differences.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary and no progress bar.")
 @_formulation_option
 def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t0, t1, dt, rtol, threads, outputs, output,
-             plot_path, quiet, formulation):
+             plot_path, references, quiet, formulation):
     from .io.results import FORMATS, estimate_size, require_format, result_columns, write_result
     from .io.trial import load_trial
 
     out = check_output(output, tuple(FORMATS), "output table")
     png = check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
     _refuse({"-o": output, "--plot": plot_path}, {"MODEL": model, "--excitation": excitation, "--mtu-length": mtu_length,
-                                                  "--mtu-speed": mtu_speed, "--initial-state": initial_state})
+                                                  "--mtu-speed": mtu_speed, "--initial-state": initial_state,
+                                                  **{f"--reference {r}": r for r in references}})
+    if references and png is None:
+        raise _fail("--reference overlays traces on the figure: give --plot OUT.png too (or use 'thelen compare')")
     if png is not None:
         _plot_module()
     require_format(out)
     m = _read_model(model, formulation)
+    refs = _reference_traces(references, _names(muscles) or m.names) if references else None
     chosen = None if outputs is None else [q.strip() for q in outputs.split(",") if q.strip()]
     wanted = None if chosen is None else list(dict.fromkeys(chosen + (["excitation", "tendon_force"] if png else [])))
     trial = load_trial(m, _value_or_path(excitation), _value_or_path(mtu_length), initial_state,
@@ -572,7 +583,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     with PendingFiles() as files:
         if png is not None:
             plot = _plot_module()
-            files.figure(lambda p, fmt: plot.plot_simulation(result, names, p, format=fmt,
+            files.figure(lambda p, fmt: plot.plot_simulation(result, names, p, format=fmt, reference=refs,
                                                              title=f"{m.path.name}: {n} muscle{'s' if n != 1 else ''}"), png)
         sources = {"excitation": excitation, "mtu_length": mtu_length, "mtu_speed": mtu_speed}
         meta = {"thelen": __version__, "model": str(m.path),
@@ -588,3 +599,161 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     if not quiet:
         click.echo("\n".join(text.simulation_summary(trial, result, wall)))
         click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))
+
+
+# -- compare ------------------------------------------------------------------------------------------
+COMPARE_HELP = """\
+Compare RESULT.sto with REFERENCE.sto: per muscle and quantity, the largest
+and the RMS difference.
+
+\b
+Typical use: thelen simulate's output against OpenSim's *_states.sto of the
+same trial (activation, fiber_length), or against CMC's *_Actuation_force.sto
+(tendon_force). Columns are paired by muscle name and quantity whatever
+OpenSim label style each file uses: '/forceset/NAME/QUANTITY' (4.x states,
+thelen), 'NAME.QUANTITY' (2.x/3.x states), 'NAME|QUANTITY'. A bare 'NAME'
+column takes its quantity from the file name (..._Actuation_force:
+tendon_force, ..._Length: mtu_length, ..._FiberLength: fiber_length, ...) or
+from --bare-quantity. Other columns (coordinates, /jointset/...) are ignored.
+
+\b
+Times: the differences are taken at the reference's times inside the span
+both files cover (--at result: the result's). Where the other file has no
+row at such a time (within 1e-8 s) it is interpolated linearly between its
+neighbouring rows; the first line of the output says how many times that was.
+NaN values (a simulation that failed part-way) are left out and counted.
+
+\b
+Output: a table (muscle, quantity, max |diff| and when, RMS diff, the
+reference's max |value| for scale, SI unit); --plot draws both traces,
+one small cell per muscle.
+
+\b
+Examples:
+  thelen compare out.sto leg6dof9musc_CMC_states.sto
+  thelen compare out.sto leg6dof9musc_CMC_states.sto --muscle soleus_r,tib_ant_r --plot cmp.png
+  thelen compare out.sto leg6dof9musc_CMC_Actuation_force.sto --quantity tendon_force
+"""
+
+
+@main.command("compare", help=COMPARE_HELP,
+              short_help="Compare a result with a reference (OpenSim's states...): max and RMS difference per muscle.")
+@click.argument("result", metavar="RESULT.sto")
+@click.argument("reference", metavar="REFERENCE.sto")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default: all in both files).")
+@click.option("--quantity", "quantities", multiple=True, metavar="NAME",
+              help="Only these quantities (activation, fiber_length, tendon_force...; repeat or comma-separate; default: all in both files).")
+@click.option("--at", "at", type=click.Choice(["reference", "result"]), default="reference", show_default=True,
+              help="Whose times the differences are taken at.")
+@click.option("--bare-quantity", "bare_quantity", metavar="NAME",
+              help="The quantity of bare muscle columns ('NAME'), instead of the one the file name implies.")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw both traces per muscle (.png, .pdf or .svg).")
+def compare_command(result: str, reference: str, muscles: Sequence[str], quantities: Sequence[str], at: str,
+                    bare_quantity: str | None, plot_path: str | None) -> None:
+    from .compare import compare
+
+    res = check_input(result, "the result")
+    ref = check_input(reference, "the reference")
+    png = check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
+    _refuse({"--plot": plot_path}, {"RESULT": result, "REFERENCE": reference})
+    plot = _plot_module() if png is not None else None
+    c = compare(res, ref, muscles=list(muscles) or None, quantities=list(quantities) or None, at=at,
+                bare_quantity=bare_quantity)
+    with PendingFiles() as files:
+        if plot is not None:
+            files.figure(lambda p, fmt: plot.plot_comparison(c, p, format=fmt, title=f"{res.name} vs {ref.name}"), png)
+        files.publish()
+    click.echo(f"{res} vs the reference {ref}: {c.note}")
+    click.echo(c.table())
+    for side, who in ((c.only_in_result, "only in the result"), (c.only_in_reference, "only in the reference")):
+        if side and not muscles:
+            click.echo(f"not compared, {who}: {', '.join(side[:12])}" + (f", ... ({len(side)} in all)" if len(side) > 12 else ""))
+    if any(r.n_missing for r in c.rows):
+        click.echo("note: NaN values (a failed simulation?) were left out; see the last column", err=True)
+    if png is not None:
+        click.echo(f"wrote {png}")
+
+
+def _reference_traces(paths: Sequence[str], names: Sequence[str]) -> list:
+    """simulate --reference: the reference files read and checked before any work."""
+    from .compare import traces
+    from .plot import _SIM_PANELS, _check_reference_muscles
+
+    refs = [traces(check_input(p, "the reference"), "reference") for p in paths]
+    _check_reference_muscles(refs, names, [q for q, _, _ in _SIM_PANELS])
+    return refs
+
+
+# -- mtu-lengths ----------------------------------------------------------------------------------------
+MTU_LENGTHS_HELP = """\
+Muscle-tendon lengths (and lengthening speeds) of MODEL's muscles along
+MOTION's joint kinematics, computed by OpenSim 4.6 itself.
+
+\b
+MOTION: an inverse-kinematics .mot (a column per coordinate, by name) or a
+states .sto ('/jointset/JOINT/COORD/value', 2.x 'COORD'). inDegrees=yes in
+its header: rotational coordinates in degrees (converted, as OpenSim does).
+Every coordinate of the model must be in it (a locked one may be left out).
+At each row OpenSim sets the coordinates and speeds, and reports each
+muscle's path length and lengthening speed: via points, moving points and
+wrapping surfaces as OpenSim computes them (the same numbers as OpenSim's
+MuscleAnalysis). Needs the opensim package: pip install 'thelen[opensim]'.
+
+\b
+Speeds (--speed-method): 'motion' from the file's speed columns
+('.../speed', 'COORD_u'); 'spline' the derivative of a natural cubic spline
+through each coordinate; 'central' second-order finite differences.
+'auto' (default): 'motion' when the file has every speed, else 'spline'.
+No smoothing: filter noisy kinematics first.
+
+\b
+Output: OUT.sto with a column per muscle (m), as MuscleAnalysis's
+*_Length.sto; --speed-output SPEEDS.sto the lengthening speeds (m/s). Both
+go straight into 'thelen simulate --mtu-length OUT.sto --mtu-speed SPEEDS.sto'.
+
+\b
+Examples:
+  thelen mtu-lengths leg.osim leg_ik.mot -o lengths.sto --speed-output speeds.sto
+  thelen mtu-lengths leg.osim leg_CMC_states.sto --muscle soleus_r,tib_ant_r -o lengths.sto
+"""
+
+
+@main.command("mtu-lengths", help=MTU_LENGTHS_HELP,
+              short_help="Muscle-tendon lengths and speeds from joint kinematics (.mot), by OpenSim's path geometry.")
+@click.argument("model", metavar="MODEL.osim")
+@click.argument("motion", metavar="MOTION.mot")
+@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default: all muscles of MODEL).")
+@click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The muscle-tendon lengths (m).")
+@click.option("--speed-output", "speed_output", metavar="SPEEDS.sto", help="Also write the lengthening speeds (m/s).")
+@click.option("--speed-method", "speed_method", type=click.Choice(["auto", "motion", "spline", "central"]), default="auto",
+              show_default=True, help="How the coordinates' speeds are obtained (see above).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary.")
+def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output: str, speed_output: str | None,
+                        speed_method: str, quiet: bool) -> None:
+    from .io.mtu import mtu_lengths
+
+    mpath = check_input(model, "the model")
+    mot = check_input(motion, "the motion")
+    out = check_output(output, (".sto", ".mot"), "lengths table")
+    spd = check_output(speed_output, (".sto", ".mot"), "speeds table")
+    _refuse({"-o": output, "--speed-output": speed_output}, {"MODEL": model, "MOTION": motion})
+    names = _names(muscles)
+    dup = next((x for x in names if names.count(x) > 1), None)
+    if dup is not None:
+        raise _fail(f"--muscle {dup!r} is given twice")
+    try:
+        r = mtu_lengths(mpath, mot, names or None, speed_method=speed_method)
+    except ImportError as exc:
+        raise _fail(str(exc)) from None
+    written = r.write(out, spd)
+    if quiet:
+        return
+    click.echo(f"{len(r.names)} muscle(s) of {mpath.name} along {mot.name}: {r.t.size} rows, t = [{r.t[0]:g}, {r.t[-1]:g}] s "
+               f"(OpenSim {r.opensim_version})")
+    click.echo(f"speeds: {r.speed_source}")
+    for note in r.notes:
+        click.echo(f"note: {note}")
+    rows = [[n, f"{r.mtu_length[i].min():.6f} .. {r.mtu_length[i].max():.6f}", f"{np.abs(r.mtu_speed[i]).max():.4g}"]
+            for i, n in enumerate(r.names)]
+    click.echo(text.table(["muscle", "mtu_length (m)", "max |mtu_speed| (m/s)"], rows, "lrr"))
+    click.echo("wrote " + " and ".join(str(p) for p in written))

@@ -19,11 +19,11 @@ from typing import Any, Sequence
 import numpy as np
 
 from . import _core
-from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns, state_error
-from .errors import EquilibriumError, SimulationError
+from ._broadcast import as_float, as_params, broadcast_shape, check_result_size, check_threads, column, param_columns
+from .errors import EquilibriumError, InputError, SimulationError, ThelenError
 from ._numeric import shown_value
-from .model import Quantities
-from .signal import Signal, as_signal
+from .model import Quantities, Rows
+from .signal import Signal, _plain, as_signal
 
 __all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4"]
 
@@ -32,13 +32,18 @@ SIM_OUTPUTS: tuple[str, ...] = tuple(_core.SIM_OUTPUTS)
 #: The quantities of a SimulationResult of ``"opensim4"`` muscles.
 SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = tuple(_core.SIM_OUTPUTS_OPENSIM4)
 SIM_OUTPUTS_OF: dict[str, tuple[str, ...]] = {"opensim2": SIM_OUTPUTS, "opensim4": SIM_OUTPUTS_OPENSIM4}
+_SIM_INDEX = {f: {k: i for i, k in enumerate(names)} for f, names in SIM_OUTPUTS_OF.items()}
 
 #: The excitation's range, and the initial activation's, per formulation:
 #: the 2.x model takes u and a in [0, 1]; OpenSim 4.x's uses any finite
 #: excitation as given and clamps the activation inside the model.
 _EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-math.inf, math.inf)}
 
-_KIND = {"constant": 0, "linear": 1, "cubic": 1, "steps": 2}
+_KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}
+_EMPTY = np.zeros(0)
+_NAN1 = np.full(1, np.nan)
+_NAN1.flags.writeable = False
+_STATS_INDEX = {k: i for i, k in enumerate(("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments"))}  # the core's signal::Kind
 _MAX_STEPS = 2**63 - 1
 
 
@@ -82,9 +87,12 @@ def equilibrium_fiber_length(
     EquilibriumError
         No isometric fiber length exists (the message says why), or
         OpenSim's iteration does not converge (``method="opensim"``).
+    InputError
+        (a ValueError) An input outside its domain (activation in [0, 1]
+        for opensim2, finite for opensim4; mtu_length > 0), with its
+        ``field``, ``value`` and ``index``.
     ValueError
-        An input outside its domain (activation in [0, 1] for opensim2,
-        finite for opensim4; mtu_length > 0), or an unknown method.
+        An unknown method.
     """
     params = as_params(params)
     if method not in ("exact", "opensim"):
@@ -108,17 +116,25 @@ def equilibrium_fiber_length(
             bad = ~np.isfinite(v) | ((v <= 0) if k == "mtu_length" else False)
             if bad.any():
                 i = int(np.argmax(bad))
-                raise ValueError(f"{k} must be finite{' and > 0 m' if k == 'mtu_length' else ''}, got {v[i]!r}")
+                expected = "finite and > 0 m" if k == "mtu_length" else "finite"
+                raise InputError(
+                    f"{k} must be {expected}, got {v[i]!r}",
+                    field=k, value=float(v[i]), expected=expected,
+                    index=tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None,
+                )
         out, status, iterations = _core.equilibrium_opensim(
             param_columns(params, shape), cols["activation"], cols["mtu_length"], cols["mtu_speed"], n, check_threads(threads)
         )
         failed = np.flatnonzero(status == 2)
         if failed.size:
             i = int(failed[0])
-            where = f" at index {tuple(int(j) for j in np.unravel_index(i, shape))}" if shape else ""
+            index = tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None
+            where = f" at index {index}" if shape else ""
             raise EquilibriumError(
                 f"OpenSim's initialisation found no equilibrium fiber length{where} in {int(iterations[i])} iterations "
-                f"({failed.size} of {n} failed): OpenSim 4.6 throws MuscleCannotEquilibrate there"
+                f"({failed.size} of {n} failed): OpenSim 4.6 throws MuscleCannotEquilibrate there",
+                index=index,
+                reason=f"no convergence in {int(iterations[i])} iterations (OpenSim 4.6 throws MuscleCannotEquilibrate)",
             )
         at_min = np.flatnonzero(status == 1)
         if at_min.size:
@@ -133,11 +149,8 @@ def equilibrium_fiber_length(
         return out.reshape(shape)
     try:
         out = _core.equilibrium(params.formulation, param_columns(params, shape), cols["activation"], cols["mtu_length"], n, check_threads(threads))
-    except ValueError as exc:
-        err = state_error(exc, shape)
-        if str(err).startswith("no isometric fiber length"):
-            raise EquilibriumError(str(err)) from None
-        raise err from None
+    except ThelenError as exc:  # the core's typed error (EquilibriumError, InputError): its index in the caller's shape
+        raise exc._located(shape) from None
     return out.reshape(shape)
 
 
@@ -197,6 +210,10 @@ class SimulationResult(Quantities):
 
 
 def _check_t(t: Any) -> np.ndarray:
+    if type(t) is np.ndarray and t.dtype == np.float64 and t.ndim == 1 and t.size >= 2 and t.flags.c_contiguous:
+        # the common case in three operations: increasing with finite ends is finite throughout
+        if (t[1:] > t[:-1]).all() and math.isfinite(t[0]) and math.isfinite(t[-1]):
+            return t
     t = as_float("t", t)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"t: output times must be a 1-D array of at least 2 times, got shape {t.shape}")
@@ -206,10 +223,13 @@ def _check_t(t: Any) -> np.ndarray:
     bad = ~np.isfinite(t)
     if bad.any():
         i = int(np.argmax(bad))
-        raise ValueError(f"t: output times must be finite, got {t[i]!r} at index {i}")
+        raise InputError(f"t: output times must be finite, got {t[i]!r} at index {i}", field="t", index=(i,), value=float(t[i]), expected="finite")
     if (d <= 0).any():
         i = int(np.argmax(d <= 0))
-        raise ValueError(f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}")
+        raise InputError(
+            f"t: output times must be strictly increasing, but t[{i + 1}]={t[i + 1]!r} <= t[{i}]={t[i]!r}",
+            field="t", index=(i + 1,), value=float(t[i + 1]), expected="strictly increasing",
+        )
     return np.ascontiguousarray(t)
 
 
@@ -241,15 +261,24 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
         t_bad = float(sig.times[piece] + r[k, row, piece])
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
         who = f" (muscle {row})" if c.shape[0] > 1 else ""
-        raise ValueError(
+        raise InputError(
             f"{name}{who}: the cubic spline through the values overshoots between its knots: "
             f"{float(val[k, row, piece])!r} at t = {t_bad!r} s (values must be {rng}); "
-            "use Signal.linear or Signal.steps, or add knots"
+            "use Signal.linear or Signal.steps, or add knots",
+            field=name, index=(row,) if c.shape[0] > 1 else None, value=float(val[k, row, piece]), t=t_bad, expected=rng,
         )
 
 
-def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
-    """Check a signal against the output times and its physical range; pack it for the core."""
+def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
+    """Check a signal (or a plain number: a constant) against the output times and its physical range; pack it for the core."""
+    if type(sig) is not Signal:
+        v = float(sig)
+        if not (v >= lo and (hi is None or v <= hi)):
+            rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
+            raise InputError(f"{name}: values must be {rng}, got {np.float64(v)!r} at index ()", field=name, index=(), value=v, expected=rng)
+        coef = np.zeros(4)
+        coef[0] = v
+        return (0, _EMPTY, coef, 1, coef[:1])
     a, b = sig.span
     if t[0] < a or t[-1] > b:
         raise ValueError(f"{name}: output times [{t[0]!r}, {t[-1]!r}] are outside the signal's span [{a!r}, {b!r}]")
@@ -267,7 +296,7 @@ def _signal_arg(sig: Signal, name: str, t: np.ndarray, n: int, lo: float, hi: fl
     if out_of_range:
         idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
-        raise ValueError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}")
+        raise InputError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}", field=name, index=idx, value=float(v[idx]), expected=rng)
     if sig.kind == "cubic":
         _check_between_knots(sig, name, lo, hi)
     times = np.ascontiguousarray(sig.times if sig.times is not None else np.zeros(0), dtype=np.float64)
@@ -370,13 +399,16 @@ def simulate(
     if len(params.shape) > 1:
         raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {params.shape}")
     t = _check_t(t)
-    exc = as_signal(excitation, t, "excitation", kind="linear")
-    mtu = as_signal(mtu_length, t, "mtu_length", kind="linear")
-    counts = {c for c in (params.shape[0] if params.shape else None, exc.coef.shape[0] if exc.n_muscles else None, mtu.coef.shape[0] if mtu.n_muscles else None) if c is not None}
+    u_lo, u_hi = _EXCITATION_RANGE[params.formulation]
+    plain = lambda x: _plain(x) and math.isfinite(x)  # noqa: E731  (a constant: packed directly)
+    exc = excitation if plain(excitation) else as_signal(excitation, t, "excitation", kind="linear")
+    mtu = mtu_length if plain(mtu_length) else as_signal(mtu_length, t, "mtu_length", kind="linear")
+    rows_of = lambda sig: None if type(sig) is not Signal or not sig.n_muscles else sig.coef.shape[0]  # noqa: E731
+    counts = {c for c in (params.shape[0] if params.shape else None, rows_of(exc), rows_of(mtu)) if c is not None}
     if len(counts) > 1:
         raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
     n = counts.pop() if counts else 1
-    single = not params.shape and exc.n_muscles is None and mtu.n_muscles is None
+    single = not params.shape and rows_of(exc) is None and rows_of(mtu) is None
     if names is not None and len(names) != n:
         raise ValueError(f"names: {len(names)} names for {n} muscles")
     if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
@@ -395,13 +427,12 @@ def simulate(
         raise ValueError(f"events must be True or False, got {shown_value(events)} ({type(events).__name__})")
     if on_failure not in ("raise", "return"):
         raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
-    u_lo, u_hi = _EXCITATION_RANGE[params.formulation]
     exc_arg = _signal_arg(exc, "excitation", t, n, u_lo, u_hi)
     mtu_arg = _signal_arg(mtu, "mtu_length", t, n, 1e-300, None)
 
     def initial(x, name, lo, hi):
         if x is None:
-            return np.full(1, np.nan)
+            return _NAN1
         if type(x) is float or (type(x) is int and -(2**1000) < x < 2**1000):  # the common case, without NumPy's checks (errors: below)
             xf = float(x)
             if math.isfinite(xf) and xf >= lo and (hi is None or xf <= hi) and not (name == "initial_fiber_length" and xf <= 0):
@@ -415,17 +446,21 @@ def simulate(
         if bad.any():
             i = int(np.argmax(bad.reshape(-1)))
             rng = f"in [{lo}, {hi}]" if hi is not None else "finite and > 0"
-            raise ValueError(f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""))
+            raise InputError(
+                f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""),
+                field=name, index=(i,) if arr.ndim else None, value=float(arr.reshape(-1)[i]), expected=rng,
+            )
         return np.ascontiguousarray(arr.reshape(-1), dtype=np.float64)
 
     a0 = initial(initial_activation, "initial_activation", u_lo, u_hi)
     l0 = initial(initial_fiber_length, "initial_fiber_length", 0.0, None)
     pshape = (n,) if params.shape else ()
     pcols = param_columns(params, pshape)
-    atol_l = column(np.asarray(atol * params._values["optimal_fiber_length"]), pshape)
+    l_opt = params._values["optimal_fiber_length"]
+    atol_l = np.array([atol * float(l_opt)]) if not pshape else column(np.asarray(atol * l_opt), pshape)
     all_outputs = SIM_OUTPUTS_OF[params.formulation]
     if outputs is None:
-        sim_outputs, wanted = all_outputs, None
+        sim_outputs, wanted = _SIM_INDEX[params.formulation], None
     else:
         if isinstance(outputs, str):
             outputs = [outputs]
@@ -433,7 +468,7 @@ def simulate(
         if unknown:
             raise ValueError(f"outputs: {unknown} are not quantities of a {params.formulation} simulation; they are {', '.join(all_outputs)}")
         keep = {"activation", "fiber_length", *outputs}
-        sim_outputs = tuple(k for k in all_outputs if k in keep)
+        sim_outputs = {k: i for i, k in enumerate(k for k in all_outputs if k in keep)}
         wanted = [all_outputs.index(k) for k in sim_outputs]
     check_result_size(len(sim_outputs) * n * t.size, f"simulate ({n} muscles x {t.size} output times)")
     outs, stats, status = _core.simulate(
@@ -442,20 +477,20 @@ def simulate(
         wanted,
     )
     tn = t.size
-    data = {k: (v.reshape(tn) if single else v.reshape(n, tn)) for k, v in zip(sim_outputs, outs)}
+    data = Rows(sim_outputs, outs, (tn,) if single else (n, tn))
     st = np.asarray(stats, dtype=np.int64).reshape(n, 5)
-    keys = ("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments")
-    stats_d = {k: (st[0, i] if single else st[:, i]) for i, k in enumerate(keys)}
-    stats_d = {k: np.asarray(v) for k, v in stats_d.items()}
+    stats_d = Rows(_STATS_INDEX, st.T, () if single else (n,))
+    # status: per muscle None, or its error as the core's typed exception
+    # (SimulationError with t for an integration failure; InputError or
+    # EquilibriumError for a failure before the first step, at the start time)
     status_s = []
-    for i, s in enumerate(status):
-        if s is None:
+    for e in status:
+        if e is None:
             status_s.append("success")
+        elif isinstance(e, SimulationError) and e.t is not None:
+            status_s.append(f"integration failed at t = {e.t!r} s: {e.reason}")
         else:
-            msg, tf = s
-            # a failure before the first step (no initial equilibrium...) is at the start time
-            status_s.append(f"failed at the start, t = {float(t[0])!r} s: {msg}" if math.isnan(tf)
-                            else f"integration failed at t = {tf!r} s: {msg}")
+            status_s.append(f"failed at the start, t = {float(t[0])!r} s: {e}")
     result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None,
                               (params.formulation,) * n)
     if on_failure == "raise" and not result.success:
@@ -463,7 +498,16 @@ def simulate(
         label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731
         lines = "; ".join(f"{label(i)}: {s}" for i, s in bad[:5])
         more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
-        err = SimulationError(f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}")
+        first = status[bad[0][0]]
+        err = SimulationError(
+            f"simulation failed for {len(bad)} of {n} muscle(s): {lines}{more}",
+            index=None if single else bad[0][0],
+            t=first.t if first.t is not None else float(t[0]),
+            field=first.field,
+            value=first.value,
+            expected=first.expected,
+            reason=first.reason if first.reason is not None else str(first),
+        )
         err.result = result
-        raise err
+        raise err from first
     return result

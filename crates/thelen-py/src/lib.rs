@@ -5,14 +5,17 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use pyo3::sync::PyOnceLock;
 
 use thelen::batch::{self, Cancel, Column, ParamColumns, StateColumns};
 use thelen::curves;
 use thelen::{Formulation, ThelenError};
+
+mod stepper;
 
 /// Run `$body` with `$M` the formulation named `$name` ("opensim2" / "opensim4").
 macro_rules! with_formulation {
@@ -33,10 +36,23 @@ macro_rules! with_formulation {
     };
 }
 
-type Arr<'py> = PyReadonlyArray1<'py, f64>;
+/// A 1-D float64 array argument, read in place. Not NumPy-borrow-tracked
+/// (that costs ~0.3 us per array, most of a small call): every array the
+/// core reads is an input it never writes, and what it writes is an array it
+/// allocated itself (or, for `Stepper.step`, an `out` checked to be none of
+/// the inputs).
+pub(crate) struct Arr<'py>(Bound<'py, PyArray1<f64>>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for Arr<'py> {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        Ok(Arr(obj.cast::<PyArray1<f64>>()?.to_owned()))
+    }
+}
 
 fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
-    a.as_slice()
+    // SAFETY: a live array, only read while the call runs (see `Arr`)
+    unsafe { a.0.as_slice() }
         .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array")))
 }
 
@@ -177,12 +193,56 @@ fn empty1<'py>(py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>>
     Ok(f.bind(py).call1((n,))?.cast_into::<PyArray1<f64>>()?)
 }
 
-/// A core failure of a batch: the state's error as ValueError(message,
-/// index), or KeyboardInterrupt when it was cancelled.
-fn batch_error((i, e): (usize, ThelenError)) -> PyErr {
-    match e {
-        ThelenError::Interrupted => PyKeyboardInterrupt::new_err("interrupted"),
-        e => state_error(i, e),
+/// A core error as the exception of `thelen.errors` that it is, carrying
+/// the enum's fields as attributes (`field`, `value`, `expected`, `reason`,
+/// `t`) and `index` (the flat position of the state or muscle, None where
+/// there is none). The one place where the core's errors become Python's:
+/// `InvalidParam` is ParameterError, `InvalidInput` InputError,
+/// `NoEquilibrium` EquilibriumError, `Integration` SimulationError, and
+/// `Interrupted` KeyboardInterrupt. The message is the error's `Display`.
+fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &ThelenError, prefix: &str) -> PyResult<Bound<'py, PyAny>> {
+    static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
+    if let ThelenError::Interrupted = e {
+        return Ok(PyKeyboardInterrupt::new_err("interrupted").into_value(py).into_bound(py).into_any());
+    }
+    let errors = ERRORS.get_or_try_init(py, || -> PyResult<Py<PyModule>> { Ok(py.import("thelen.errors")?.unbind()) })?.bind(py);
+    let kw = PyDict::new(py);
+    kw.set_item("index", index)?;
+    let class = match e {
+        ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected } => {
+            kw.set_item("field", *field)?;
+            kw.set_item("value", *value)?;
+            kw.set_item("expected", *expected)?;
+            if matches!(e, ThelenError::InvalidParam { .. }) { "ParameterError" } else { "InputError" }
+        }
+        ThelenError::NoEquilibrium { reason } => {
+            kw.set_item("reason", reason)?;
+            "EquilibriumError"
+        }
+        ThelenError::Integration { t, reason, cause } => {
+            kw.set_item("t", *t)?;
+            kw.set_item("reason", reason)?;
+            // the quantity that left its domain, where one did
+            if let Some(ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected }) =
+                cause.as_deref()
+            {
+                kw.set_item("field", *field)?;
+                kw.set_item("value", *value)?;
+                kw.set_item("expected", *expected)?;
+            }
+            "SimulationError"
+        }
+        ThelenError::Interrupted => unreachable!("handled above"),
+    };
+    errors.getattr(class)?.call((format!("{prefix}{e}"),), Some(&kw))
+}
+
+/// A core failure of a batch (the flat index of the state, its error) as
+/// the typed Python exception (see `error_object`).
+fn batch_error(py: Python<'_>, (i, e): (usize, ThelenError)) -> PyErr {
+    match error_object(py, Some(i), &e, "") {
+        Ok(obj) => PyErr::from_value(obj),
+        Err(err) => err,
     }
 }
 
@@ -192,11 +252,6 @@ const LONG_CALL: usize = 1 << 16;
 /// (long, serial) for `run`, for a batch of `n` states.
 fn size(n: usize) -> (bool, bool) {
     (n >= LONG_CALL, n <= batch::CHUNK)
-}
-
-/// A core error as a Python exception: ValueError(message, index).
-fn state_error(index: usize, e: ThelenError) -> PyErr {
-    PyValueError::new_err((e.to_string(), index))
 }
 
 /// The state columns of a call, each checked to fit `n`.
@@ -258,7 +313,50 @@ fn evaluate<'py>(
         {
             let mut v = out.readwrite();
             let mut rows = rows_of(&mut v, n);
-            run(py, threads, size(n), |c| batch::evaluate_many::<M>(&pc, &states, n, &mut rows, c))?.map_err(batch_error)?;
+            run(py, threads, size(n), |c| batch::evaluate_many::<M>(&pc, &states, n, &mut rows, c))?.map_err(|e| batch_error(py, e))?;
+        }
+        Ok(out)
+    })
+}
+
+/// `evaluate` of one state of one muscle from plain numbers (`params`: the
+/// formulation's fields in order, one array): the lean path of a scalar
+/// call, the same computation (`batch::evaluate_many` of one entry), done
+/// without releasing the interpreter. Returns the (Q,) outputs.
+#[pyfunction]
+#[pyo3(signature = (formulation, params, activation, fiber_length, mtu_length, excitation, mtu_speed))]
+#[allow(clippy::too_many_arguments)]
+fn evaluate_one<'py>(
+    py: Python<'py>,
+    formulation: &str,
+    params: Arr<'py>,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    excitation: Option<f64>,
+    mtu_speed: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let p = slice(&params, "params")?;
+    let (a, l, lmt, v) = ([activation], [fiber_length], [mtu_length], [mtu_speed]);
+    let u = excitation.map(|u| [u]);
+    let states = StateColumns {
+        activation: Column(&a),
+        fiber_length: Column(&l),
+        mtu_length: Column(&lmt),
+        excitation: u.as_ref().map(|u| Column(&u[..])),
+        mtu_speed: Column(&v),
+    };
+    with_formulation!(formulation, M => {
+        if p.len() != M::FIELDS.len() {
+            return Err(PyValueError::new_err(format!("expected {} parameters, got {}", M::FIELDS.len(), p.len())));
+        }
+        let cols: Vec<Column> = (0..p.len()).map(|k| Column(&p[k..k + 1])).collect();
+        let out = empty1(py, M::OUTPUTS.len())?;
+        {
+            let mut w = out.readwrite();
+            let flat = w.as_slice_mut().expect("a fresh array");
+            let mut rows: Vec<&mut [f64]> = flat.chunks_mut(1).collect();
+            batch::evaluate_many::<M>(&ParamColumns(&cols), &states, 1, &mut rows, &batch::NEVER).map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -291,7 +389,7 @@ fn derivatives<'py>(
                 (Some(a), Some(l)) => (a, l),
                 _ => (&mut [][..], &mut [][..]),
             };
-            run(py, threads, size(n), |c| batch::derivatives_many::<M>(&pc, &states, n, sa, sl, c))?.map_err(batch_error)?;
+            run(py, threads, size(n), |c| batch::derivatives_many::<M>(&pc, &states, n, sa, sl, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -423,13 +521,56 @@ fn force_velocity_inverse<'py>(
     )
 }
 
+/// One row of a parameter table for Python: (name, symbol, unit,
+/// description, default, (lo, lo_open, hi, hi_open, expected)).
+type ParamRow = (&'static str, &'static str, &'static str, &'static str, f64, (f64, bool, f64, bool, &'static str));
+
+fn param_table(table: &[thelen::params::Field]) -> Vec<ParamRow> {
+    table
+        .iter()
+        .map(|f| {
+            let r = &f.range;
+            (f.name, f.symbol, f.unit, f.description, f.default, (r.lo, r.lo_open, r.hi, r.hi_open, r.expected))
+        })
+        .collect()
+}
+
+/// The natural cubic splines through `(times, values[r])` for each row r
+/// (`values`: rows * K, flat): coefficients (rows * (K - 1) * 4, flat), as
+/// `thelen::signal::natural_cubic` computes them (O(K) per row).
+#[pyfunction]
+fn natural_cubic<'py>(py: Python<'py>, times: Arr<'py>, values: Arr<'py>, rows: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let t = slice(&times, "times")?;
+    let y = slice(&values, "values")?;
+    let k = t.len();
+    if k < 2 || y.len() != rows * k {
+        return Err(PyValueError::new_err(format!("natural_cubic: {} values for {rows} rows of {k} knots (K >= 2)", y.len())));
+    }
+    let out = empty1(py, rows * (k - 1) * 4)?;
+    {
+        let mut w = out.readwrite();
+        let o = w.as_slice_mut().expect("fresh array");
+        py.detach(|| {
+            for (r, row) in o.chunks_exact_mut(4 * (k - 1)).enumerate() {
+                thelen::signal::natural_cubic_into(t, &y[r * k..(r + 1) * k], row);
+            }
+        });
+    }
+    Ok(out)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUTS", thelen::OUTPUTS.to_vec())?;
     m.add("FIELDS", thelen::params::FIELDS.to_vec())?;
     m.add("OUTPUTS_OPENSIM4", thelen::opensim4::OUTPUTS.to_vec())?;
     m.add("FIELDS_OPENSIM4", thelen::opensim4::FIELDS.to_vec())?;
+    m.add("PARAMS", param_table(&thelen::params::TABLE))?;
+    m.add("PARAMS_OPENSIM4", param_table(&thelen::opensim4::params::TABLE))?;
+    m.add("SIGNIFICANT_REAL", thelen::opensim4::params::SIGNIFICANT_REAL)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_one, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;
     m.add_function(wrap_pyfunction!(passive_force_length, m)?)?;
@@ -439,6 +580,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(equilibrium_opensim, m)?)?;
+    m.add_function(wrap_pyfunction!(natural_cubic, m)?)?;
+    m.add_class::<stepper::Stepper>()?;
     m.add("SIM_OUTPUTS", batch::sim_outputs::<thelen::Muscle>())?;
     m.add("MAX_THREADS", max_threads())?;
     m.add(
@@ -449,7 +592,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
 }
 
 /// A signal from Python: (kind, times, coef (rows * pieces * 4, flat), rows, initial (rows)).
-/// kind: 0 constant, 1 continuous, 2 steps.
+/// kind: 0 constant, 1 continuous (linear), 2 steps, 3 smooth (natural cubic spline).
 type PySignal<'py> = (u8, Arr<'py>, Arr<'py>, usize, Arr<'py>);
 
 struct SignalData<'a> {
@@ -466,6 +609,7 @@ fn signal_data<'a>(s: &'a PySignal<'_>, name: &str) -> PyResult<SignalData<'a>> 
         0 => Kind::Constant,
         1 => Kind::Continuous,
         2 => Kind::Steps,
+        3 => Kind::Smooth,
         k => {
             return Err(PyValueError::new_err(format!(
                 "{name}: unknown signal kind {k}"
@@ -545,7 +689,7 @@ fn simulate<'py>(
 ) -> PyResult<(
     Bound<'py, PyArray2<f64>>,
     Vec<[u64; 5]>,
-    Vec<Option<(String, f64)>>,
+    Vec<Option<Bound<'py, PyAny>>>,
 )> {
     let t = slice(&t_out, "t")?;
     let exc = signal_data(&excitation, "excitation")?;
@@ -576,6 +720,7 @@ fn simulate<'py>(
                     h_max,
                     max_steps,
                     events,
+                    h_init: 0.0,
                 },
             })
             .collect();
@@ -599,14 +744,12 @@ fn simulate<'py>(
             .iter()
             .map(|(s, _)| [s.n_accepted, s.n_rejected, s.n_fev, s.n_events, s.n_segments])
             .collect();
+        // per muscle: None, or its error as the typed exception (index: the muscle)
         let status = results
             .into_iter()
-            .map(|(_, r)| match r {
-                Ok(()) => None,
-                Err(ThelenError::Integration { t, reason }) => Some((reason, t)),
-                Err(e) => Some((e.to_string(), f64::NAN)),
-            })
-            .collect();
+            .enumerate()
+            .map(|(i, (_, r))| r.err().map(|e| error_object(py, Some(i), &e, "")).transpose())
+            .collect::<PyResult<_>>()?;
         Ok((out, stats, status))
     })
 }
@@ -631,7 +774,7 @@ fn equilibrium<'py>(
         {
             let mut v = out.readwrite();
             let s = v.as_slice_mut().expect("fresh array");
-            run(py, threads, size(4 * n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(batch_error)?;
+            run(py, threads, size(4 * n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -661,7 +804,7 @@ fn equilibrium_opensim<'py>(
         let mut rows = rows_of(&mut v, n).into_iter();
         if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
             run(py, threads, size(4 * n), |c| batch::opensim_equilibrium_many(&pc, a, lmt, vmt, sf, ss, si, c))?
-                .map_err(batch_error)?;
+                .map_err(|e| batch_error(py, e))?;
         }
     }
     Ok(out)

@@ -10,12 +10,15 @@ Only NumPy and the standard library are needed; OpenSim itself is not.
 * ``thelen.io.results``: a SimulationResult as columns, pandas, xarray, and
   ``.sto``/``.csv``/``.parquet`` files; ``thelen.io.frames``: DataFrames and
   DataArrays as tables (pandas and xarray are optional).
+* :func:`mtu_lengths` -> :class:`MtuLengths`: muscle-tendon lengths and speeds from
+  joint kinematics, computed by OpenSim itself (needs the ``opensim`` extra).
 """
 
 from __future__ import annotations
 
 from .controls import control_name, controls_for, read_controls
 from .osim import NEW_DEFAULTS, THELEN_TAGS, OsimModel, opensim_era, read_osim
+from .mtu import MtuLengths, mtu_lengths
 from .sto import StoTable, read_sto, write_sto
 from .trial import Trial, load_trial
 
@@ -33,4 +36,6 @@ __all__ = [
     "control_name",
     "load_trial",
     "Trial",
+    "mtu_lengths",
+    "MtuLengths",
 ]

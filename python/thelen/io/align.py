@@ -5,7 +5,6 @@ each muscle's column found under any of OpenSim's labels (``StoTable.muscle_labe
 from __future__ import annotations
 
 import os
-import re
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -133,12 +132,13 @@ def mtu_speed_rows(source: Any, names: Sequence[str], lengths: StoTable | None, 
     return arr
 
 
-def name_index(message: str, names: Sequence[str]) -> str:
-    """Replace a leading 'at index (i, ...)' muscle index in a core message by the muscle's name, where it is clear."""
-    mt = re.search(r"at index \((\d+)", message) or re.search(r"at index (\d+)", message)
-    if mt and int(mt.group(1)) < len(names):
-        return f"muscle {names[int(mt.group(1))]!r}: {message}"
-    return message
+def name_index(exc: Exception, names: Sequence[str]) -> str:
+    """The error's message, led by the muscle's name where its ``index`` (a core error's) names one."""
+    index = getattr(exc, "index", None)
+    index = index[0] if isinstance(index, tuple) and index else index
+    if isinstance(index, int) and 0 <= index < len(names):
+        return f"muscle {names[index]!r}: {exc}"
+    return str(exc)
 
 
 def by_name(where: str, signals: Mapping[str, Any], names: Sequence[str], quantity: str | None = None,

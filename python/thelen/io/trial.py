@@ -736,7 +736,7 @@ def _start(c: _Context, initial_state: Any, final, t0: float) -> tuple[np.ndarra
             try:
                 l0[idx] = np.asarray(equilibrium_fiber_length(pg, a0[idx], lmt0), dtype=float)
             except EquilibriumError as exc:
-                raise EquilibriumError(f"initial fiber length at t0 = {t0:g} s: {name_index(str(exc), [names[i] for i in idx])}") from None
+                raise EquilibriumError(f"initial fiber length at t0 = {t0:g} s: {name_index(exc, [names[i] for i in idx])}") from None
         how = "activation = excitation at t0, fiber length = isometric equilibrium"
         assumed.append(f"initial state: {how}.")
     return a0, l0, how
