@@ -564,7 +564,7 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
                    f"{trial.initial_state.split(', ', 1)[1]}", err=True)
 
     # on a terminal, many muscles run in up to 8 equal batches of whole lanes so that the bar moves (each muscle's
-    # numbers do not depend on its batch; the batches cost ~10-20% of the wall time, so only when the bar is shown)
+    # numbers do not depend on its batch; the batches cost up to ~20% of the wall time, so only when the bar is shown)
     lanes = 8 * (threads or os.cpu_count() or 1)
     label = f"simulating {n} muscle{'s' if n != 1 else ''} over [{trial.t0:g}, {trial.t1:g}] s"
     with Progress(label, 1.0, enabled=not quiet) as bar:
