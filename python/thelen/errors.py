@@ -44,6 +44,8 @@ __all__ = [
     "SimulationError",
     "FileFormatError",
     "UnknownMuscleError",
+    "NameMismatchError",
+    "MissingExtraError",
 ]
 
 
@@ -129,3 +131,19 @@ class UnknownMuscleError(ThelenError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
+
+
+class NameMismatchError(FileFormatError):
+    """An input lacks a column (or control, or key) for a muscle of the trial.
+
+    The message names the input, the muscle and the labels tried, then the
+    names on both sides; ``where`` (the input), ``muscles`` (the trial's)
+    and ``available`` (the input's labels) hold them."""
+
+    where: str = ""
+    muscles: list = []
+    available: list = []
+
+
+class MissingExtraError(ThelenError, ImportError):
+    """An optional dependency is not installed; the message names the extra to install."""
