@@ -278,7 +278,9 @@ def test_numbers_in_files_are_ascii_decimal_only(text):
             flen = read_osim(osim)["m"].flen
         except FileFormatError as exc:
             assert "muscle 'm'" in str(exc) and "<Flen>" in str(exc)
-            assert expected is None or not expected > 1.0 or not math.isfinite(expected)
+            # a 4.x file: opensim4 (flen > 1, and its threshold theta, 0.95 by default, > 1/flen)
+            theta = thelen.DEFAULTS_OPENSIM4["fv_linear_extrap_threshold"]
+            assert expected is None or not expected > 1.0 / theta or not math.isfinite(expected)
         else:
             assert flen == expected
 
