@@ -245,35 +245,44 @@ class ArmRun:
 def simulate_arm(excitation: Any, duration: float, *, qpos: Any = None, activation: Any = None,
                  model: Any = None, rtol: float = 1e-6) -> ArmRun:
     """The arm moved by its muscles for ``duration`` s from rest at ``qpos``
-    (default ``qpos0``) under a constant ``excitation`` (one value or one per
-    muscle), the muscles starting in isometric equilibrium at ``activation``
-    (default: the excitation). Raises ``thelen.SimulationError`` where a muscle
-    leaves its domain and ValueError where the arm's state is not finite."""
+    (default ``qpos0``) under a constant ``excitation`` (in [0, 1]; one value
+    or one per muscle), the muscles starting in isometric equilibrium at
+    ``activation`` (default: the excitation, at least
+    ``minimum_activation``). Raises ``thelen.SimulationError`` where a muscle
+    leaves its domain, ValueError for a bad argument or where the arm's
+    state is not finite."""
     mujoco = _mujoco()
     model = build_model() if model is None else model
+    dt = model.opt.timestep
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and round(duration / dt) >= 1):
+        raise ValueError(f"duration must be at least one step of {dt} s, got {duration!r}")
+    steps = int(round(duration / dt))
+    try:
+        u = np.ascontiguousarray(np.broadcast_to(np.asarray(excitation, dtype=np.float64), (model.ntendon,)))
+    except (TypeError, ValueError):
+        raise ValueError(f"excitation: expected one number or {model.ntendon} (one per muscle), got {excitation!r}") from None
+    if not np.all((u >= 0) & (u <= 1)):  # opensim4 takes any finite excitation as given; a nervous system does not
+        raise ValueError(f"excitation: each must be in [0, 1], got {u.tolist()}")
     data = mujoco.MjData(model)
     data.qpos[:] = model.qpos0 if qpos is None else qpos
     mujoco.mj_forward(model, data)
-    u = np.ascontiguousarray(np.broadcast_to(np.asarray(excitation, dtype=np.float64), (model.ntendon,)))
-    muscles = arm_muscles(model, data.ten_length.copy(), u if activation is None else activation, rtol=rtol)
+    if activation is None:  # at rest in activation too, down to opensim4's floor
+        activation = np.maximum(u, arm_params(model).minimum_activation)
+    muscles = arm_muscles(model, data.ten_length.copy(), activation, rtol=rtol)
     force = tendon_force_now(muscles, data.ten_length)
-    dt = model.opt.timestep
-    steps = int(round(duration / dt))
-    if not (math.isfinite(duration) and duration > 0 and steps >= 1):
-        raise ValueError(f"duration must be at least one step of {dt} s, got {duration!r}")
     n, nu = steps + 1, model.ntendon
     out = ArmRun(t=np.arange(n) * dt, qpos=np.empty((n, model.nq)), qvel=np.empty((n, model.nv)),
                  tendon_force=np.empty((n, nu)), activation=np.empty((n, nu)), fiber_length=np.empty((n, nu)))
-    record(out, 0, data, muscles, force)
+    _record(out, 0, data, muscles, force)
     for k in range(1, steps + 1):
         coupled_step(model, data, muscles, u, force)
         if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             raise ValueError(f"the arm's state is not finite at t = {data.time} s")
-        record(out, k, data, muscles, force)
+        _record(out, k, data, muscles, force)
     return out
 
 
-def record(run: ArmRun, k: int, data: Any, muscles: thelen.Muscles, force: np.ndarray) -> None:
+def _record(run: ArmRun, k: int, data: Any, muscles: thelen.Muscles, force: np.ndarray) -> None:
     """Row k of ``run`` from the arm's and the muscles' current states."""
     run.qpos[k] = data.qpos
     run.qvel[k] = data.qvel
@@ -307,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         start = time.perf_counter()
         run = simulate_arm(args.excitation, args.duration, model=model, rtol=args.rtol)
         wall = time.perf_counter() - start
-    except (ImportError, ValueError) as e:  # thelen's errors are ValueErrors
+    except (ImportError, ValueError, thelen.ThelenError) as e:
         print(f"mujoco_arm.py: error: {e}", file=sys.stderr)
         return 1
     steps = run.t.size - 1

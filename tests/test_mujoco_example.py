@@ -157,3 +157,16 @@ def test_main_prints_the_settled_arm(capsys):
     assert "500 steps of 1 ms" in out and "elbow_extensor" in out
     assert arm.main(["--duration", "0"]) == 1
     assert "duration must be at least one step" in capsys.readouterr().err
+
+
+def test_bad_arguments_are_refused_by_name(model):
+    for kw, match in [(dict(excitation=[0.1, 0.2]), "excitation: expected one number or 4"),
+                      (dict(excitation=1.5), r"excitation: each must be in \[0, 1\]"),
+                      (dict(excitation=0.1, duration=float("nan")), "duration must be at least one step"),
+                      (dict(excitation=0.1, duration=1e-5), "duration must be at least one step")]:
+        kw.setdefault("duration", 0.01)
+        with pytest.raises(ValueError, match=match):
+            arm.simulate_arm(model=model, **kw)
+    with pytest.raises(ValueError, match="xml: expected the tendons"):
+        arm.build_model(arm.ARM_XML.replace('spatial name="elbow_extensor"', 'spatial name="triceps"')
+                        .replace('tendon="elbow_extensor"', 'tendon="triceps"'))
