@@ -11,7 +11,10 @@ elastic tendon. Each MuJoCo step:
    t and integrates the arm to t + dt. It computes positions and velocities
    at t before integrating, so afterwards ``data.ten_length`` and
    ``data.ten_velocity`` still hold the tendon lengths and lengthening speeds
-   at t (``data.time`` is t + dt by then).
+   at t (``data.time`` is t + dt by then). That holds for MuJoCo's Euler,
+   implicit and implicitfast integrators, not for RK4 (which evaluates the
+   model again inside the step): with RK4, call ``mj_fwdPosition`` and
+   ``mj_fwdVelocity`` before ``mj_step`` and step the muscles with those.
 2. ``Muscles.step(dt, excitation, data.ten_length, data.ten_velocity)``
    advances the muscles from t to t + dt, the excitation held and each
    muscle-tendon length ramped at its speed at t, and returns the tendon
@@ -219,7 +222,11 @@ def coupled_step(model: Any, data: Any, muscles: thelen.Muscles, excitation: Any
 
     The sign: a muscle pulls, shortening its tendon; a gain-1 tendon
     actuator's force acts along the tendon length (positive lengthens), so
-    ``ctrl = -force``."""
+    ``ctrl = -force``. Needs an integrator that leaves ``data.ten_length``
+    and ``data.ten_velocity`` at the step's start (Euler, implicit,
+    implicitfast: not RK4)."""
+    if model.opt.integrator == _mujoco().mjtIntegrator.mjINT_RK4:
+        raise ValueError("model.opt.integrator: coupled_step needs Euler, implicit or implicitfast, not RK4")
     mujoco = _mujoco()
     np.negative(force, out=data.ctrl)
     mujoco.mj_step(model, data)  # positions and velocities at t, then the arm integrated to t + dt

@@ -48,8 +48,11 @@ def test_moment_arms_have_the_muscles_signs_over_the_range(model):
             assert np.all((jac * sign)[sign != 0] > 0.004) and np.all(np.abs(jac[sign == 0]) < 1e-12), (qs, qe, jac)
 
 
-def test_mj_step_leaves_the_tendon_lengths_and_speeds_of_the_step_start(model):
-    """What coupled_step relies on: after mj_step, data.ten_length / ten_velocity are those of the state it started from."""
+@pytest.mark.parametrize("integrator", ["Euler", "implicit", "implicitfast"])
+def test_mj_step_leaves_the_tendon_lengths_and_speeds_of_the_step_start(integrator):
+    """What coupled_step relies on: after mj_step, data.ten_length / ten_velocity are those of the state it
+    started from (for these integrators; RK4 is refused)."""
+    model = arm.build_model(arm.ARM_XML.replace('integrator="Euler"', f'integrator="{integrator}"'))
     data = mujoco.MjData(model)
     q0, v0 = np.array([0.3, 1.2]), np.array([-1.0, 2.0])
     data.qpos[:], data.qvel[:] = q0, v0
@@ -59,6 +62,11 @@ def test_mj_step_leaves_the_tendon_lengths_and_speeds_of_the_step_start(model):
     length, speed = arm.tendon_lengths_at(model, q0, v0)
     np.testing.assert_allclose(data.ten_length, length, rtol=1e-14)
     np.testing.assert_allclose(data.ten_velocity, speed, rtol=1e-12, atol=1e-15)
+    if integrator == "Euler":
+        rk4 = arm.build_model(arm.ARM_XML.replace('integrator="Euler"', 'integrator="RK4"'))
+        m = arm.arm_muscles(rk4, arm.rest_tendon_lengths(rk4))
+        with pytest.raises(ValueError, match="model.opt.integrator: coupled_step needs Euler, implicit or implicitfast"):
+            arm.coupled_step(rk4, mujoco.MjData(rk4), m, 0.1, np.zeros(4))
 
 
 def test_prescribed_motion_forces_equal_simulate_on_the_same_lengths(model):
