@@ -54,8 +54,9 @@ import argparse
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -263,7 +264,7 @@ def simulate_arm(excitation: Any, duration: float, *, qpos: Any = None, activati
     dt = model.opt.timestep
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and round(duration / dt) >= 1):
         raise ValueError(f"duration must be at least one step of {dt} s, got {duration!r}")
-    steps = int(round(duration / dt))
+    steps = round(duration / dt)
     try:
         u = np.ascontiguousarray(np.broadcast_to(np.asarray(excitation, dtype=np.float64), (model.ntendon,)))
     except (TypeError, ValueError):

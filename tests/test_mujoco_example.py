@@ -168,10 +168,10 @@ def test_main_prints_the_settled_arm(capsys):
 
 
 def test_bad_arguments_are_refused_by_name(model):
-    for kw, match in [(dict(excitation=[0.1, 0.2]), "excitation: expected one number or 4"),
-                      (dict(excitation=1.5), r"excitation: each must be in \[0, 1\]"),
-                      (dict(excitation=0.1, duration=float("nan")), "duration must be at least one step"),
-                      (dict(excitation=0.1, duration=1e-5), "duration must be at least one step")]:
+    for kw, match in [({"excitation": [0.1, 0.2]}, "excitation: expected one number or 4"),
+                      ({"excitation": 1.5}, r"excitation: each must be in \[0, 1\]"),
+                      ({"excitation": 0.1, "duration": float("nan")}, "duration must be at least one step"),
+                      ({"excitation": 0.1, "duration": 1e-5}, "duration must be at least one step")]:
         kw.setdefault("duration", 0.01)
         with pytest.raises(ValueError, match=match):
             arm.simulate_arm(model=model, **kw)
