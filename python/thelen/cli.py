@@ -27,9 +27,8 @@ from . import _text as text
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
-from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail, one_line as _one_line
+from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail
 from .io.sto import header_text
-from .io.align import mtu_length_table, mtu_speed_rows, name_index
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
 
@@ -270,39 +269,11 @@ def curves(model: str | None, muscle: str | None, activations: Sequence[float], 
       thelen curves gait2392.osim --muscle soleus_r --compare -o soleus_both.png
       thelen curves --formulation opensim4 --activation 1 --activation 0.3 -o curves.pdf
     """
-    from .params import params_class
-
     png = check_output(output, (".png", ".pdf", ".svg"), "figure")
     _refuse({"-o": output}, {"MODEL": model})
     plot = _plot_module()
-    if compare and formulation is not None:
-        raise _fail("--compare draws both formulations; leave out --formulation")
-    forms = ["opensim2", "opensim4"] if compare else [formulation]
-    title = None
-    if model is None:
-        if muscle is not None:
-            raise _fail("--muscle needs a MODEL.osim")
-        sets = [params_class(f or "opensim2")() for f in forms]
-    else:
-        sets = []
-        for f in forms:
-            m = _read_model(model, f)
-            if muscle is not None:
-                sets.append(m[muscle])
-                title = f"Normalized curves of {muscle} ({m.path.name})"
-                continue
-            kinds = {p.formulation for p in m.muscles.values()}
-            consts = {tuple(float(getattr(p, k)) for k in plot.curve_fields(p)) for p in m.muscles.values()}
-            if len(kinds) > 1 or len(consts) > 1:
-                why = "formulations" if len(kinds) > 1 else "curve constants"
-                raise _fail(f"{m.path}: the muscles have different {why}; choose one with --muscle "
-                            f"(have: {', '.join(m.names)})")
-            sets.append(next(iter(m.muscles.values())))
-            title = f"Normalized curves of {m.path.name} (shared by all {len(m.muscles)} muscles)"
-        if compare:
-            title = title + ": opensim2 (solid) vs opensim4 (dashed)"
-        else:
-            title = title + f", {sets[0].formulation}"
+    sets, title = plot.curve_params(_read_model(model, formulation) if model is not None else None, muscle,
+                                    formulation=formulation, compare=compare, argument_names=CURVES_ARGS)
     acts = tuple(activations) or (1.0, 0.5, 0.25)
     bad = [a for a in acts if not 0 < a <= 1]
     if bad:
@@ -312,6 +283,10 @@ def curves(model: str | None, muscle: str | None, activations: Sequence[float], 
                                                      format=fmt), png)
         files.publish()
     click.echo(f"wrote {png} ({' and '.join(p.formulation for p in sets)})")
+
+
+#: The arguments of plot.curve_params, as ``thelen curves``'s messages name them.
+CURVES_ARGS = {"model": "MODEL.osim", "muscle": "--muscle", "formulation": "--formulation", "compare": "--compare"}
 
 
 # -- equilibrium -----------------------------------------------------------------------------------------
@@ -351,92 +326,42 @@ def equilibrium(model: str, activation: float, mtu_length: str, method: str, mtu
       thelen equilibrium leg.osim --activation 0.1 --mtu-length lengths.sto --method opensim \\
           --mtu-speed speeds.sto -o fiber_lengths.sto
     """
+    from .io.equilibrium import equilibrium_table
+
     _refuse({"-o": output}, {"MODEL": model, "--mtu-length": mtu_length, "--mtu-speed": mtu_speed})
-    m = _read_model(model, formulation)
-    names = _select(m, muscles)
-    if not 0 <= activation <= 1:
-        raise _fail(f"--activation must be in [0, 1], got {activation:g}")
     out = check_output(output, (".sto", ".mot"), "output table")
-    groups = text.groups_by_formulation(m, names)
-    if method == "opensim":
-        two = [names[i] for f, idx in groups if f != "opensim4" for i in idx]
-        if two:
-            raise _fail(f"--method opensim reproduces OpenSim 4.6's Thelen2003Muscle initialisation and needs opensim4 "
-                        f"muscles; these are opensim2: {', '.join(two)} (read them as opensim4 with --formulation "
-                        "opensim4, or leave them out with --muscle)")
-    elif mtu_speed is not None:
-        raise _fail("--mtu-speed is used by --method opensim only (the exact isometric fiber length does not depend on it)")
-    how = ("OpenSim 4.6's initial fiber equilibrium" if method == "opensim" else "isometric fiber length")
     value = _as_number(mtu_length)
-    if value is not None:
-        if out is not None:
-            raise _fail("-o needs a --mtu-length table (with a value the result is one number per muscle)")
-        if not (value > 0 and np.isfinite(value)):
-            raise _fail(f"--mtu-length must be a finite number > 0 m, got {value:g}")
-        speed = _speed(mtu_speed, names, None)
-        lm = np.empty(len(names))
-        for f, idx in groups:
-            params = m.params([names[i] for i in idx])
-            sp = speed if np.ndim(speed) == 0 else speed[idx]
-            lm[idx] = np.atleast_1d(_equilibrium(params, activation, value, sp, method, [names[i] for i in idx], None))
-        l0 = {n: float(m[n].optimal_fiber_length) for n in names}
-        rows = [[n, f"{value:.6g}", f"{lm[i]:.9f}", f"{lm[i] / l0[n]:.6f}", m.formulation[n][0]] for i, n in enumerate(names)]
-        speed_text = "" if method != "opensim" else f", muscle-tendon speed {speed:g} m/s" if np.ndim(speed) == 0 else ""
+    if value is not None and out is not None:
+        raise _fail("-o needs a --mtu-length table (with a value the result is one number per muscle)")
+    r = equilibrium_table(_read_model(model, formulation), activation, _value_or_path(mtu_length), method=method,
+                          mtu_speed=_value_or_path(mtu_speed), muscles=_names(muscles) or None,
+                          argument_names=EQUILIBRIUM_ARGS)
+    for note in r.notes:
+        click.echo(f"thelen: note: {note}", err=True)
+    how = ("OpenSim 4.6's initial fiber equilibrium" if method == "opensim" else "isometric fiber length")
+    if r.time is None:
+        rows = [[n, f"{value:.6g}", f"{r.fiber_length[i]:.9f}", f"{r.norm_fiber_length[i]:.6f}", r.formulations[n]]
+                for i, n in enumerate(r.names)]
+        speed_text = f", muscle-tendon speed {r.mtu_speed:g} m/s" if method == "opensim" and np.ndim(r.mtu_speed) == 0 else ""
         click.echo(f"{how} at activation {activation:g}, muscle-tendon length {value:g} m{speed_text}:")
         click.echo(text.table(["muscle", "mtu_length (m)", "fiber_length (m)", "fiber_length / l0", "formulation"], rows,
-                          "lrrrl"))
+                              "lrrrl"))
         return
-    from .io import write_sto
-
-    table, cols = mtu_length_table(mtu_length, names)
-    speed = _speed(mtu_speed, names, table)
-    lm = np.empty_like(cols)
-    for f, idx in groups:
-        params = _column_params(m.params([names[i] for i in idx]))
-        sp = speed if np.ndim(speed) == 0 else speed[idx]
-        lm[idx] = _equilibrium(params, activation, cols[idx], sp, method, [names[i] for i in idx], table)
-    click.echo(f"{how} (m) at activation {activation:g}, muscle-tendon lengths from {table.path}:")
-    click.echo(text.formulation_lines(m, names))
-    headers = ["time (s)"] + names
-    rows = [[f"{t:.6f}"] + [f"{lm[i, j]:.9f}" for i in range(len(names))] for j, t in enumerate(table.time)]
-    click.echo(text.table(headers, rows, "r" * len(headers)))
+    click.echo(f"{how} (m) at activation {activation:g}, muscle-tendon lengths from {r.source}:")
+    click.echo(text.formulation_lines(r.model, r.names))
+    rows = [[f"{t:.6f}"] + [f"{x:.9f}" for x in r.fiber_length[:, j]] for j, t in enumerate(r.time)]
+    click.echo(text.table(["time (s)"] + r.names, rows, "r" * (len(r.names) + 1)))
     if out is not None:
-        meta = {"thelen": __version__, "activation": f"{activation:.17g}", "method": method,
-                "formulation": "; ".join(f"{n}: {m.formulation[n][0]}" for n in names)}
-        write_sto(out, (table.time, {f"/forceset/{n}/fiber_length": lm[i] for i, n in enumerate(names)}), metadata=meta)
+        r.write(out)
         click.echo(f"wrote {out}")
+
+
+#: The arguments of equilibrium_table, as ``thelen equilibrium``'s messages name them.
+EQUILIBRIUM_ARGS = {**CLI_ARGS, "activation": "--activation", "method": "--method", "formulation": "--formulation"}
 
 
 def _refuse(outputs: dict[str, str | None], inputs: dict[str, str | None]) -> None:
     refuse_overwriting_inputs(outputs, {k: _value_or_path(v) for k, v in inputs.items()})
-
-
-def _column_params(params):
-    """(N,) params as (N, 1), to broadcast against (N, T) lengths."""
-    return type(params)(**{k: np.asarray(v)[:, None] for k, v in params.arrays().items()})
-
-
-def _speed(spec: str | None, names: Sequence[str], table) -> Any:
-    """--mtu-speed: 0.0, a value, or an (N, T) array with the rows of the --mtu-length table."""
-    return mtu_speed_rows(_value_or_path(spec), names, table, CLI_ARGS)
-
-
-def _equilibrium(params, activation, mtu, speed, method, names, table):
-    import warnings
-
-    from .errors import EquilibriumError
-    from .simulation import equilibrium_fiber_length
-
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", RuntimeWarning)
-            out = equilibrium_fiber_length(params, activation, mtu, speed, method=method)
-    except EquilibriumError as exc:
-        where = f"{table.path}: " if table is not None else ""
-        raise _fail(f"{where}{name_index(exc, names)}") from None
-    for w in caught:
-        click.echo(f"thelen: note: {', '.join(names)}: {_one_line(str(w.message))}", err=True)
-    return out
 
 
 # -- simulate ---------------------------------------------------------------------------------------------

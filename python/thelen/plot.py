@@ -6,6 +6,9 @@
   :class:`~thelen.MuscleParams4` for ``"opensim4"``), or of several
   overlaid (``plot_curves([MuscleParams(), MuscleParams4()])`` shows how
   the two formulations differ).
+* :func:`curve_params`: the parameter sets (and a title) to draw for a
+  model's muscle, or a formulation's defaults, read as one or both
+  formulations (what ``thelen curves`` draws).
 * :func:`plot_simulation`: excitation and activation, fiber length and
   tendon force over time (a result of either formulation): for up to
   :data:`STACKED_MAX` muscles one panel per quantity with a line per
@@ -28,8 +31,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ["plot_curves", "plot_simulation", "plot_comparison", "curve_fields", "CURVE_FIELDS", "CURVE_FIELDS_OPENSIM4",
-           "STACKED_MAX"]
+__all__ = ["plot_curves", "plot_simulation", "plot_comparison", "curve_fields", "curve_params", "CURVE_FIELDS",
+           "CURVE_FIELDS_OPENSIM4", "STACKED_MAX"]
 
 #: Curve constants of a MuscleParams (the fields that shape the normalized curves).
 CURVE_FIELDS: tuple[str, ...] = ("kshape_active", "fmax_muscle_strain", "kshape_passive", "fmax_tendon_strain", "af", "flen")
@@ -47,6 +50,53 @@ _COLORS = {  # per overlaid parameter set: a colour family (one shade per activa
 def curve_fields(params: Any) -> tuple[str, ...]:
     """The fields that shape the normalized curves of ``params``' formulation."""
     return CURVE_FIELDS_OPENSIM4 if params.formulation == "opensim4" else CURVE_FIELDS
+
+
+#: How curve_params names its arguments in messages (the command line passes its option names instead).
+CURVE_ARGUMENTS = {"model": "model", "muscle": "muscle", "formulation": "formulation", "compare": "compare"}
+
+
+def curve_params(model: Any = None, muscle: str | None = None, *, formulation: str | None = None,
+                 compare: bool = False, argument_names: dict[str, str] | None = None) -> tuple[list[Any], str | None]:
+    """(parameter sets, title) for :func:`plot_curves`: what ``thelen curves`` draws.
+
+    Without ``model``: the defaults of ``formulation`` (opensim2 unless
+    given), or with ``compare`` of both formulations (title None). With
+    ``model`` (a ``.osim`` path, or an OsimModel, re-read from its file when
+    a formulation is asked for): the constants of ``muscle``, or, without
+    it, those all the model's muscles share (else a ValueError naming the
+    muscles to choose from); read as the file says, as ``formulation``, or
+    with ``compare`` once as opensim2 and once as opensim4 (in that order).
+    """
+    from .io.osim import OsimModel
+    from .io.trial import _model
+    from .params import params_class
+
+    arg = {**CURVE_ARGUMENTS, **(argument_names or {})}
+    if compare and formulation is not None:
+        raise ValueError(f"{arg['compare']} draws both formulations; leave out {arg['formulation']}")
+    forms = ["opensim2", "opensim4"] if compare else [formulation]
+    if model is None:
+        if muscle is not None:
+            raise ValueError(f"{arg['muscle']} needs a {arg['model']}")
+        return [params_class(f or "opensim2")() for f in forms], None
+    sets, title = [], ""
+    for f in forms:
+        src = model.path if isinstance(model, OsimModel) and f is not None else model
+        m = _model(src, f, arg)
+        if muscle is not None:
+            sets.append(m[muscle])
+            title = f"Normalized curves of {muscle} ({m.path.name})"
+            continue
+        kinds = {p.formulation for p in m.muscles.values()}
+        consts = {tuple(float(getattr(p, k)) for k in curve_fields(p)) for p in m.muscles.values()}
+        if len(kinds) > 1 or len(consts) > 1:
+            why = "formulations" if len(kinds) > 1 else "curve constants"
+            raise ValueError(f"{m.path}: the muscles have different {why}; choose one with {arg['muscle']} "
+                             f"(have: {', '.join(m.names)})")
+        sets.append(next(iter(m.muscles.values())))
+        title = f"Normalized curves of {m.path.name} (shared by all {len(m.muscles)} muscles)"
+    return sets, title + (": opensim2 (solid) vs opensim4 (dashed)" if compare else f", {sets[0].formulation}")
 
 
 def _pyplot():

@@ -10,6 +10,8 @@ Only NumPy and the standard library are needed; OpenSim itself is not.
 * ``thelen.io.results``: a SimulationResult as columns, pandas, xarray, and
   ``.sto``/``.csv``/``.parquet`` files; ``thelen.io.frames``: DataFrames and
   DataArrays as tables (pandas and xarray are optional).
+* :func:`equilibrium_table` -> :class:`EquilibriumTable`: each muscle's equilibrium
+  fiber length for a muscle-tendon length or a table of them (``thelen equilibrium``).
 * :func:`mtu_lengths` -> :class:`MtuLengths`: muscle-tendon lengths and speeds from
   joint kinematics, computed by OpenSim itself (needs the ``opensim`` extra).
 """
@@ -17,6 +19,7 @@ Only NumPy and the standard library are needed; OpenSim itself is not.
 from __future__ import annotations
 
 from .controls import control_name, controls_for, read_controls
+from .equilibrium import EquilibriumTable, equilibrium_table
 from .osim import NEW_DEFAULTS, THELEN_TAGS, OsimModel, opensim_era, read_osim
 from .mtu import MtuLengths, mtu_lengths
 from .sto import StoTable, read_sto, write_sto
@@ -38,4 +41,6 @@ __all__ = [
     "Trial",
     "mtu_lengths",
     "MtuLengths",
+    "equilibrium_table",
+    "EquilibriumTable",
 ]
