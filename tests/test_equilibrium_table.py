@@ -29,6 +29,9 @@ def test_a_value_gives_one_fiber_length_per_muscle():
     assert r.fiber_length[0] == pytest.approx(float(thelen.equilibrium_fiber_length(p, 0.5, 0.25)), abs=1e-12)
     assert r.norm_fiber_length[0] == pytest.approx(r.fiber_length[0] / p.optimal_fiber_length)
     assert r.formulations == {"TRIlong": "opensim2"} and r.mtu_length.tolist() == [0.25]
+    lines = r.table().splitlines()  # what thelen equilibrium prints
+    assert lines[0] == "isometric fiber length at activation 0.5, muscle-tendon length 0.25 m:"
+    assert lines[-1].split()[0] == "TRIlong" and float(lines[-1].split()[2]) == pytest.approx(r.fiber_length[0], abs=1e-9)
 
 
 def test_each_muscle_uses_its_formulation():

@@ -330,27 +330,14 @@ def equilibrium(model: str, activation: float, mtu_length: str, method: str, mtu
 
     _refuse({"-o": output}, {"MODEL": model, "--mtu-length": mtu_length, "--mtu-speed": mtu_speed})
     out = check_output(output, (".sto", ".mot"), "output table")
-    value = _as_number(mtu_length)
-    if value is not None and out is not None:
+    if _as_number(mtu_length) is not None and out is not None:
         raise _fail("-o needs a --mtu-length table (with a value the result is one number per muscle)")
     r = equilibrium_table(_read_model(model, formulation), activation, _value_or_path(mtu_length), method=method,
                           mtu_speed=_value_or_path(mtu_speed), muscles=_names(muscles) or None,
                           argument_names=EQUILIBRIUM_ARGS)
     for note in r.notes:
         click.echo(f"thelen: note: {note}", err=True)
-    how = ("OpenSim 4.6's initial fiber equilibrium" if method == "opensim" else "isometric fiber length")
-    if r.time is None:
-        rows = [[n, f"{value:.6g}", f"{r.fiber_length[i]:.9f}", f"{r.norm_fiber_length[i]:.6f}", r.formulations[n]]
-                for i, n in enumerate(r.names)]
-        speed_text = f", muscle-tendon speed {r.mtu_speed:g} m/s" if method == "opensim" and np.ndim(r.mtu_speed) == 0 else ""
-        click.echo(f"{how} at activation {activation:g}, muscle-tendon length {value:g} m{speed_text}:")
-        click.echo(text.table(["muscle", "mtu_length (m)", "fiber_length (m)", "fiber_length / l0", "formulation"], rows,
-                              "lrrrl"))
-        return
-    click.echo(f"{how} (m) at activation {activation:g}, muscle-tendon lengths from {r.source}:")
-    click.echo(text.formulation_lines(r.model, r.names))
-    rows = [[f"{t:.6f}"] + [f"{x:.9f}" for x in r.fiber_length[:, j]] for j, t in enumerate(r.time)]
-    click.echo(text.table(["time (s)"] + r.names, rows, "r" * (len(r.names) + 1)))
+    click.echo(r.table())
     if out is not None:
         r.write(out)
         click.echo(f"wrote {out}")

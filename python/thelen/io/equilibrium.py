@@ -73,6 +73,27 @@ class EquilibriumTable:
         rows = "one muscle-tendon length" if self.time is None else f"{self.time.size} rows"
         return f"EquilibriumTable({len(self.names)} muscles, activation {self.activation:g}, {self.method}, {rows})"
 
+    def table(self) -> str:
+        """The text ``thelen equilibrium`` prints: a line saying what was computed, then for a value a row
+        per muscle (lengths, fiber_length / l0, formulation); for a table each muscle's formulation and
+        why, then a row per time with a column per muscle (fiber lengths, m)."""
+        from .._text import formulation_lines, table
+
+        how = "OpenSim 4.6's initial fiber equilibrium" if self.method == "opensim" else "isometric fiber length"
+        if self.time is None:
+            value = float(self.mtu_length[0])
+            rows = [[n, f"{value:.6g}", f"{self.fiber_length[i]:.9f}", f"{self.norm_fiber_length[i]:.6f}",
+                     self.formulations[n]] for i, n in enumerate(self.names)]
+            speed = (f", muscle-tendon speed {self.mtu_speed:g} m/s"
+                     if self.method == "opensim" and np.ndim(self.mtu_speed) == 0 else "")
+            return "\n".join([f"{how} at activation {self.activation:g}, muscle-tendon length {value:g} m{speed}:",
+                              table(["muscle", "mtu_length (m)", "fiber_length (m)", "fiber_length / l0", "formulation"],
+                                    rows, "lrrrl")])
+        rows = [[f"{t:.6f}"] + [f"{x:.9f}" for x in self.fiber_length[:, j]] for j, t in enumerate(self.time)]
+        return "\n".join([f"{how} (m) at activation {self.activation:g}, muscle-tendon lengths from "
+                          f"{self.source or 'the table'}:", formulation_lines(self.model, self.names),
+                          table(["time (s)"] + self.names, rows, "r" * (len(self.names) + 1))])
+
     def metadata(self) -> dict[str, str]:
         """The header entries :meth:`write` writes: thelen's version, activation, method, each muscle's formulation."""
         from .. import __version__
