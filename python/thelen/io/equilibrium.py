@@ -182,7 +182,7 @@ def equilibrium_table(
 
     fiber = np.empty_like(lengths)
     notes: list[str] = []
-    for f, idx in groups:
+    for _, idx in groups:  # one batch per formulation
         params = m.params([names[i] for i in idx])
         if table is not None:  # (N,) params against (N, T) lengths
             params = type(params)(**{k: np.asarray(v)[:, None] for k, v in params.arrays().items()})
