@@ -122,7 +122,7 @@ def test_plain_pytest_runs_what_make_test_runs():
 
 
 def test_the_cli_shows_the_tables_symbols_and_units():
-    from thelen.cli import _SHORT
+    from thelen._text import SHORT as _SHORT  # the tables of thelen info
 
     for info in (FIELD_INFO, FIELD_INFO_OPENSIM4):
         for name, f in info.items():

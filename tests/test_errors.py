@@ -112,7 +112,7 @@ def test_errors_pickle_with_their_attributes():
 
 
 def test_the_cli_names_the_muscle_from_the_index(tmp_path):
-    from thelen.cli import _name_index
+    from thelen.io.align import name_index as _name_index  # what the CLI and load_trial use
 
     e = EquilibriumError("no isometric fiber length: too short (at index (1,))", index=(1,))
     assert _name_index(e, ["a", "b"]) == "muscle 'b': no isometric fiber length: too short (at index (1,))"
