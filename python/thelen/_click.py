@@ -48,10 +48,11 @@ class Group(click.Group):
     def list_commands(self, ctx: click.Context) -> list[str]:
         return list(self.commands)
 
-    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, **extra: Any) -> Any:
-        extra.pop("standalone_mode", None)
+    def main(self, args: Sequence[str] | None = None, prog_name: str | None = None, complete_var: str | None = None,
+             standalone_mode: bool = True, **extra: Any) -> Any:
+        """Run the command line; always exits (standalone_mode is ignored: errors are this group's single lines)."""
         try:
-            rv = super().main(args=args, prog_name="thelen", standalone_mode=False, **extra)
+            rv = super().main(args=args, prog_name="thelen", complete_var=complete_var, standalone_mode=False, **extra)
         except click.exceptions.Abort:
             click.echo("thelen: aborted", err=True)
             sys.exit(1)

@@ -20,7 +20,7 @@ def table(headers: Sequence[str], rows: Sequence[Sequence[str]], align: str | No
     return "\n".join([fmt(headers), fmt(["-" * w for w in widths]), *(fmt(r) for r in rows)])
 
 
-def grouped(per_muscle: dict[str, dict[str, Any]], show: Callable[[str, Any], str]) -> str:
+def grouped(per_muscle: dict[str, dict[Any, Any]], show: Callable[[Any, Any], str]) -> str:
     """'  key=value (all 9 muscles)' lines, grouping the muscles that share an entry."""
     groups: dict[str, list[str]] = {}
     for name, entries in per_muscle.items():

@@ -29,6 +29,6 @@ def demo_inputs() -> tuple[MuscleParams, np.ndarray, Signal, Signal]:
     """(params, output times, excitation, muscle-tendon length) of ``thelen demo``: 1 s, 1 ms output."""
     params = MuscleParams(**DEMO_PARAMS)
     excitation = Signal.steps(*DEMO_EXCITATION_NODES)
-    tk = np.linspace(0.0, 1.0, DEMO_MTU["samples"])
+    tk = np.linspace(0.0, 1.0, int(DEMO_MTU["samples"]))
     mtu = Signal.cubic(tk, DEMO_MTU["mean"] - DEMO_MTU["amplitude"] * np.cos(2 * np.pi * DEMO_MTU["frequency"] * tk))
     return params, np.linspace(0.0, 1.0, 1001), excitation, mtu

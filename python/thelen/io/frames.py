@@ -110,7 +110,7 @@ def table_from_frame(obj: Any, what: str = "the table") -> StoTable:
     rows = list(index)
     time = _check_time(where, np.asarray(index, dtype=np.float64), rows)
     labels = _labels(where, list(df.columns))
-    for j, (label, dtype) in enumerate(zip(labels, df.dtypes)):
+    for label, dtype in zip(labels, df.dtypes):
         if not (pd.api.types.is_numeric_dtype(dtype) and not pd.api.types.is_bool_dtype(dtype)):
             raise FileFormatError(f"{where}: column {label!r} holds {dtype} values, not real numbers")
     data = _values(where, df.to_numpy(dtype=np.float64), labels, time)

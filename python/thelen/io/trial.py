@@ -44,6 +44,7 @@ are the same time (OpenSim writes 8 decimals).
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -81,15 +82,16 @@ def _stack_controls(where: str, sigs: list[Signal], names: Sequence[str], unit: 
         return Signal.constant(vals)
     kind = kinds.pop()
     ref = next(s for s in sigs if s.kind != "constant")
-    if all(s.kind == "constant" or (s.times.size == ref.times.size and np.array_equal(s.times, ref.times)) for s in sigs):
-        times = ref.times
+    ref_times = ref.times if ref.times is not None else np.zeros(0)  # (a non-constant signal has times)
+    if all(s.times is None or (s.times.size == ref_times.size and np.array_equal(s.times, ref_times)) for s in sigs):
+        times = ref_times
     else:
         # different nodes: re-express every control on the union of the nodes, inside the common span
         lo = max(s.span[0] for s in sigs if s.kind != "constant")
         hi = min(s.span[1] for s in sigs if s.kind != "constant")
         if not hi > lo:
             raise ValueError(f"{where}: the controls of the muscles have no common time span")
-        times = np.unique(np.concatenate([s.times for s in sigs if s.kind != "constant"]))
+        times = np.unique(np.concatenate([s.times for s in sigs if s.times is not None]))
         times = times[(times >= lo) & (times <= hi)]
     rows = []
     for s in sigs:
@@ -428,6 +430,7 @@ class _Context:
         self.m, self.arg = m, arg
         self.assumed: list[str] = []
         self.sources: dict[str, str] = {}
+        self.exc_where = ""  # where the excitations came from (for messages): set by _excitations
 
     def choose(self, muscles: Sequence[str] | str | None) -> None:
         """The muscles (default: all, in file order), their formulations, and the sentences about them."""
@@ -435,7 +438,7 @@ class _Context:
         chosen = muscles is not None and len(muscles) > 0
         if isinstance(muscles, str):
             muscles = [muscles]
-        names = list(muscles) if chosen else m.names
+        names = list(muscles) if chosen and muscles is not None else m.names
         for nm in names:
             m[nm]  # UnknownMuscleError naming the model and the available muscles
         dup = next((nm for nm in names if names.count(nm) > 1), None)
@@ -549,8 +552,8 @@ def _excitations(c: _Context, excitation: Any) -> list[tuple[np.ndarray, Any, Si
                            + (", ".join(how.get(k, k) for k in kinds) if kinds else "constants")
                            + (f"; {len(extra)} not used (no muscle of the trial): {_listing(extra, 6)}" if extra else "")
                            + ".")
-        for f, fidx in by_form.items():
-            fidx = np.array(fidx)
+        for f, idx_list in by_form.items():
+            fidx = np.array(idx_list)
             sigs = [sig_of[i] for i in fidx]
             sub_kinds = sorted({s.kind for s in sigs if s.kind != "constant"})
             if len(sub_kinds) <= 1:
@@ -572,8 +575,8 @@ def _excitations(c: _Context, excitation: Any) -> list[tuple[np.ndarray, Any, Si
         assumed.append(f"excitation: the columns of {Path(exc_where).name if exc_table.path else exc_where}, "
                        "interpolated linearly between rows"
                        + (f"; {len(extra)} not used (no muscle of the trial): {_listing(extra, 6)}" if extra else "") + ".")
-        for f, fidx in by_form.items():
-            fidx = np.array(fidx)
+        for f, idx_list in by_form.items():
+            fidx = np.array(idx_list)
             _check_range(exc_where, cols[fidx], [names[i] for i in fidx], exc_table.time, f == "opensim2")
             try:
                 sig = Signal.linear(exc_table.time, cols[fidx])
@@ -590,18 +593,18 @@ def _excitations(c: _Context, excitation: Any) -> list[tuple[np.ndarray, Any, Si
             assumed.append(f"excitation: {sources['excitation']} for every muscle, constant.")
         else:
             sources["excitation"] = "a Signal" if isinstance(excitation, Signal) else "an array"
-        for f, fidx in by_form.items():
-            fidx = np.array(fidx)
-            sub = _rows(sig, fidx)
-            v = np.asarray(sub.values)
+        for f, idx_list in by_form.items():
+            fidx = np.array(idx_list)
+            sub_sig = _rows(sig, fidx)
+            v = np.asarray(sub_sig.values)
             unit = f == "opensim2"
             if not (np.isfinite(v).all() and (not unit or ((v >= 0) & (v <= 1)).all())):
                 if sig.kind == "constant" and sig.n_muscles is None:
                     raise ValueError(f"{arg['excitation']} must be {'in [0, 1]' if unit else 'finite'}, got {float(v.reshape(-1)[0]):g}")
-                if sub.n_muscles is None:  # one signal shared by every muscle
-                    _check_range(arg["excitation"], v.reshape(1, -1), ["every muscle"], sub.times, unit)
-                _check_range(arg["excitation"], v, [names[i] for i in fidx], sub.times, unit)
-            groups.append((fidx, m.params([names[i] for i in fidx]), sub))
+                if sub_sig.n_muscles is None:  # one signal shared by every muscle
+                    _check_range(arg["excitation"], v.reshape(1, -1), ["every muscle"], sub_sig.times, unit)
+                _check_range(arg["excitation"], v, [names[i] for i in fidx], sub_sig.times, unit)
+            groups.append((fidx, m.params([names[i] for i in fidx]), sub_sig))
 
     c.exc_where = exc_where
     return groups
@@ -712,7 +715,7 @@ def _times(c: _Context, groups, mtu_of, mtu_table, t0, t1, dt, t, outputs):
         t_out = given_t
     final = []
     for idx, pg, sig in groups:
-        final.append((idx, pg, _cover(sig, t0, t1), _cover(mtu_of(idx), t0, t1, lambda times, idx=idx: mtu_of(idx, times))))
+        final.append((idx, pg, _cover(sig, t0, t1), _cover(mtu_of(idx), t0, t1, partial(mtu_of, idx))))
 
     return t_out, final
 
