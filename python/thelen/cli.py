@@ -270,6 +270,7 @@ def curves(model: str | None, muscle: str | None, activations: Sequence[float], 
       thelen curves --formulation opensim4 --activation 1 --activation 0.3 -o curves.pdf
     """
     png = check_output(output, (".png", ".pdf", ".svg"), "figure")
+    assert png is not None  # -o is required
     _refuse({"-o": output}, {"MODEL": model})
     plot = _plot_module()
     sets, title = plot.curve_params(_read_model(model, formulation) if model is not None else None, muscle,
@@ -572,7 +573,7 @@ def compare_command(result: str, reference: str, muscles: Sequence[str], quantit
     c = compare(res, ref, muscles=list(muscles) or None, quantities=list(quantities) or None, at=at,
                 bare_quantity=bare_quantity)
     with PendingFiles() as files:
-        if plot is not None:
+        if plot is not None and png is not None:
             files.figure(lambda p, fmt: plot.plot_comparison(c, p, format=fmt, title=f"{res.name} vs {ref.name}"), png)
         files.publish()
     click.echo(f"{res} vs the reference {ref}: {c.note}")
@@ -647,6 +648,7 @@ def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output:
     mpath = check_input(model, "the model")
     mot = check_input(motion, "the motion")
     out = check_output(output, (".sto", ".mot"), "lengths table")
+    assert out is not None  # -o is required
     spd = check_output(speed_output, (".sto", ".mot"), "speeds table")
     _refuse({"-o": output, "--speed-output": speed_output}, {"MODEL": model, "MOTION": motion})
     names = _names(muscles)
