@@ -14,7 +14,7 @@ setup: $(VENV)/.built
 $(VENV)/.deps:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click matplotlib pytest scipy hypothesis
+	$(PY) -m pip install -q "maturin>=1.7,<2" numpy click matplotlib pytest scipy hypothesis jax diffrax
 	@$(PY) -m pip install -q "opensim==4.6" || echo "note: opensim 4.6 is not installable here; the OpenSim comparison tests will skip"
 	touch $@
 
