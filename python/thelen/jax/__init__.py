@@ -44,6 +44,7 @@ import numpy as np
 from . import _checks, equilibrium as _equilibrium, opensim2, opensim4
 from ._checks import Float64Error
 from ._params import MuscleParams, MuscleParams4, as_jax
+from .signal import Signal
 
 __all__ = [
     "MuscleParams",
@@ -54,6 +55,9 @@ __all__ = [
     "equilibrium_fiber_length",
     "simulate",
     "SimulationResult",
+    "SIM_OUTPUTS",
+    "SIM_OUTPUTS_OPENSIM4",
+    "Signal",
     "OUTPUTS",
     "OUTPUTS_OPENSIM4",
     "Float64Error",
@@ -111,7 +115,7 @@ def equilibrium_fiber_length(params: Any, activation: Any, mtu_length: Any, mtu_
 
 def __getattr__(name: str):
     # simulate needs diffrax: imported on first use
-    if name in ("simulate", "SimulationResult"):
+    if name in ("simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4", "SOLVERS"):
         from . import simulation as _sim
 
         return getattr(_sim, name)

@@ -1,0 +1,244 @@
+"""Forward simulation in JAX on diffrax: differentiable with respect to parameters, initial
+state and the knot values of the inputs.
+
+The states (activation, fiber length) are integrated with an adaptive
+Runge-Kutta method of diffrax (``"tsit5"`` by default, ``"dopri5"`` the
+core's own method, ``"kvaerno5"`` an L-stable implicit one for the stiff
+regime of low activation and a stiff tendon) under a PI step-size controller
+with the core's tolerances (``rtol``; ``atol`` on the activation and
+``atol * optimal_fiber_length`` on the fiber length).
+
+Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
+
+* Inputs: every knot of either signal (an excitation step, a kink of a
+  linear length, a knot of a cubic one) is a jump time of diffrax's
+  ``ClipStepSizeController``: a step ends just before it and the next starts
+  just after, so no step straddles a jump of the inputs or of their slope.
+* The model's kinks (docs/model.md and docs/opensim4.md list them; the core
+  locates them as events, ``crates/thelen/src/simulate.rs``): here they are
+  left to the error controller. A kink inside a step makes that step's error
+  estimate large, so the step is rejected and shortened until its error is
+  below the tolerance again; the cost is a few rejected steps per crossing,
+  but the error estimate of a step across a kink is not reliable: on the
+  benchmark scenarios (0.3 s of the soleus, tests/test_jax_simulate.py) the
+  controller run at the user's rtol 1e-10 left errors of 2e-8 to 9e-7 of the
+  peak tendon force against the core (events on, rtol 1e-12), depending on
+  the solver and atol. So the controller runs ``KINK_FACTOR`` (10) times
+  tighter than asked (rtol/10, atol/10): at rtol 1e-10 the errors are then
+  6e-9 to 1.3e-8 (tsit5, dopri5, both formulations), about 1.5 times the
+  steps. (dopri8 at the plain rtol 1e-10 reaches 2e-9 in half the steps;
+  it is offered as ``solver="dopri8"``.) This keeps the solution a
+  differentiable function of the inputs (root-finding events would add a
+  second nondifferentiable mechanism for no gain in accuracy at the
+  tolerances of interest).
+
+Gradients: reverse mode (``jax.grad``, ``jax.vjp``) by diffrax's recursive
+checkpointing (default, ``mode="reverse"``); forward mode (``jax.jvp``,
+``jax.jacfwd``) needs ``mode="forward"``. Both differentiate the discrete
+solution (discretize-then-optimize), so they agree with each other to
+roundoff and with finite differences of an accurate solution to about the
+tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from typing import Any, Sequence
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _checks, opensim2, opensim4
+from ._params import MuscleParams4, as_jax
+from .equilibrium import equilibrium_fiber_length
+from .signal import Signal, as_signal
+
+__all__ = ["simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4", "SOLVERS"]
+
+_INPUTS = ("activation", "fiber_length", "excitation", "mtu_length", "mtu_speed")
+SIM_OUTPUTS: tuple[str, ...] = _INPUTS + opensim2.OUTPUTS
+SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = _INPUTS + opensim4.OUTPUTS
+#: The step-size controller runs this many times tighter than the rtol and atol asked for (see above).
+KINK_FACTOR = 10.0
+SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8, "kvaerno5": diffrax.Kvaerno5}
+
+
+@jax.tree_util.register_pytree_node_class
+class SimulationResult:
+    """Trajectories (a pytree): ``t`` (T,), per quantity (T,) or (N, T) (``result[name]`` or
+    ``result.name``); ``n_steps``, ``n_accepted``, ``n_rejected`` per muscle; ``result_code``
+    (diffrax's, 0 = success) per muscle; ``success`` and ``status`` (strings) on concrete results.
+    After a failure a muscle's values are NaN from the first output time it did not reach."""
+
+    def __init__(self, t, data, n_steps, n_accepted, n_rejected, result_code):
+        self.t = t
+        self.data = data
+        self.n_steps = n_steps
+        self.n_accepted = n_accepted
+        self.n_rejected = n_rejected
+        self.result_code = result_code
+
+    def tree_flatten(self):
+        return (self.t, self.data, self.n_steps, self.n_accepted, self.n_rejected, self.result_code), None
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(*children)
+
+    def __getitem__(self, name):
+        return self.data[name]
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == "data":
+            raise AttributeError(name)
+        try:
+            return self.data[name]
+        except KeyError:
+            raise AttributeError(f"SimulationResult has no quantity {name!r}; quantities are {', '.join(self.data)}") from None
+
+    def __iter__(self):
+        return iter(self.data)
+
+    def keys(self):
+        return self.data.keys()
+
+    @property
+    def success(self) -> bool:
+        return bool(np.all(np.asarray(self.result_code) == 0))
+
+    @property
+    def status(self) -> list[str]:
+        codes = np.atleast_1d(np.asarray(self.result_code))
+        return ["success" if c == 0 else f"failed: {diffrax.RESULTS[int(c)] if False else _RESULT_TEXT.get(int(c), 'diffrax result ' + str(int(c)))}" for c in codes]
+
+
+_RESULT_TEXT = {1: "max_steps reached (raise max_steps)", 2: "the step size fell below its minimum", 3: "an implicit solve failed to converge"}
+
+
+def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps):
+    """One muscle: states at t and every quantity there (a dict), plus the solver's statistics."""
+    module = opensim4 if isinstance(p, MuscleParams4) else opensim2
+    width = None if isinstance(p, MuscleParams4) else p.optimal_fiber_length * jnp.sin(p.pennation_angle_at_optimal)
+
+    def rhs(time, y, args):
+        a, lm = y[0], y[1]
+        da, dl = module.derivatives(p, exc(time), a, lm, mtu(time), mtu.derivative(time))
+        if width is not None:
+            # opensim2 at pennation pi/2 (lM <= w): the fiber never shortens below the muscle width (as the core)
+            dl = jnp.where((lm <= width) & (dl < 0.0), 0.0, dl)
+        return jnp.stack([da, dl])
+
+    atol_y = jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]) / KINK_FACTOR
+    pid = diffrax.PIDController(rtol=rtol / KINK_FACTOR, atol=atol_y, pcoeff=0.3, icoeff=0.4)
+    controller = diffrax.ClipStepSizeController(pid, jump_ts=jumps) if jumps is not None else pid
+    adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(rhs), SOLVERS[solver](), t0=t[0], t1=t[-1], dt0=None, y0=jnp.stack([a0, l0]),
+        saveat=diffrax.SaveAt(ts=t), stepsize_controller=controller, max_steps=max_steps, adjoint=adjoint,
+        throw=False,
+    )
+    ys = jnp.where(jnp.isfinite(sol.ys), sol.ys, jnp.nan)
+    a, lm = ys[:, 0], ys[:, 1]
+    u, lmt, vmt = exc(t), mtu(t), mtu.derivative(t)
+    out = module.evaluate(p, a, lm, lmt, u, vmt)
+    data = OrderedDict([("activation", a), ("fiber_length", lm), ("excitation", u), ("mtu_length", lmt), ("mtu_speed", vmt)])
+    data.update(out)
+    st = sol.stats
+    return data, st["num_steps"], st["num_accepted_steps"], st["num_rejected_steps"], jnp.asarray(sol.result._value)
+
+
+def simulate(
+    params: Any,
+    t: Any,
+    excitation: Any,
+    mtu_length: Any,
+    initial_activation: Any = None,
+    initial_fiber_length: Any = None,
+    rtol: float = 1e-8,
+    atol: float | None = None,
+    *,
+    solver: str = "tsit5",
+    max_steps: int = 100_000,
+    mode: str = "reverse",
+    on_failure: str = "raise",
+    outputs: Sequence[str] | None = None,
+) -> SimulationResult:
+    """Simulate one muscle or N muscles (as ``thelen.simulate``; the muscles are ``jax.vmap``-ed).
+
+    ``params``: ``thelen.MuscleParams``/``MuscleParams4`` or their JAX pytrees; ``excitation``,
+    ``mtu_length``: ``thelen.Signal``, ``thelen.jax.Signal`` (values may be traced), constants, or
+    samples on ``t``; ``initial_activation``: default the excitation at t[0];
+    ``initial_fiber_length``: default the equilibrium (differentiable, ``thelen.jax.equilibrium``).
+    ``solver``: ``"tsit5"``, ``"dopri5"``, ``"dopri8"`` or ``"kvaerno5"``; ``mode``: ``"reverse"``
+    or ``"forward"`` (for ``jax.jvp``/``jacfwd``). ``on_failure="raise"`` raises SimulationError
+    on a concrete failed result (under ``jit`` see ``result_code``).
+    """
+    _checks.require_x64()
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(map(repr, SOLVERS))}, got {solver!r}")
+    if mode not in ("reverse", "forward"):
+        raise ValueError(f"mode must be 'reverse' or 'forward', got {mode!r}")
+    if on_failure not in ("raise", "return"):
+        raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
+    if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
+        raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
+    atol = rtol / 100 if atol is None else atol
+    if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= 0.1):
+        raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
+    if not (isinstance(max_steps, int) and not isinstance(max_steps, bool) and max_steps >= 1):
+        raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    p = as_jax(params)
+    t_concrete = _checks.is_concrete(t)
+    if t_concrete:
+        from ..simulation import _check_t
+
+        t = _check_t(np.asarray(t, dtype=float))
+    t = jnp.asarray(t, dtype=jnp.float64)
+    exc, n_exc = as_signal(excitation, t if t_concrete else None, "excitation")
+    mtu, n_mtu = as_signal(mtu_length, t if t_concrete else None, "mtu_length")
+    pshape = jnp.shape(p.optimal_fiber_length)
+    if len(pshape) > 1:
+        raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {pshape}")
+    counts = {c for c in (pshape[0] if pshape else None, n_exc, n_mtu) if c is not None}
+    if len(counts) > 1:
+        raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
+    n = counts.pop() if counts else None
+    all_outputs = SIM_OUTPUTS_OPENSIM4 if isinstance(p, MuscleParams4) else SIM_OUTPUTS
+    if outputs is not None:
+        outputs = [outputs] if isinstance(outputs, str) else list(outputs)
+        unknown = [k for k in outputs if k not in all_outputs]
+        if unknown:
+            raise ValueError(f"outputs: {unknown} are not quantities of a {p.formulation} simulation; they are {', '.join(all_outputs)}")
+    knots = [s.times for s in (exc, mtu) if s.times is not None]
+    jumps = jax.lax.stop_gradient(jnp.sort(jnp.concatenate(knots))) if knots else None
+
+    def one(p, exc_values, mtu_values, a0, l0):
+        e = Signal(exc.kind, exc.times, exc_values)
+        m = Signal(mtu.kind, mtu.times, mtu_values)
+        a0 = e(t[0]) if a0 is None else jnp.asarray(a0, dtype=jnp.float64)
+        if l0 is None:
+            l0 = equilibrium_fiber_length(p, a0, m(t[0]))
+        return _simulate_one(p, t, e, m, a0, jnp.asarray(l0, dtype=jnp.float64), rtol, atol, solver, max_steps, mode, jumps)
+
+    if n is None:
+        data, ns, na, nr, code = one(p, exc.values, mtu.values, initial_activation, initial_fiber_length)
+    else:
+        p_n = type(p)(*(jnp.broadcast_to(jnp.asarray(v, dtype=jnp.float64), (n,)) for v in p))
+        ia = None if initial_activation is None else jnp.broadcast_to(jnp.asarray(initial_activation, dtype=jnp.float64), (n,))
+        il = None if initial_fiber_length is None else jnp.broadcast_to(jnp.asarray(initial_fiber_length, dtype=jnp.float64), (n,))
+        in_axes = (0, 0 if n_exc is not None else None, 0 if n_mtu is not None else None, None if ia is None else 0, None if il is None else 0)
+        data, ns, na, nr, code = jax.vmap(one, in_axes=in_axes)(p_n, exc.values, mtu.values, ia, il)
+    if outputs is not None:
+        keep = {"activation", "fiber_length", *outputs}
+        data = OrderedDict((k, v) for k, v in data.items() if k in keep)
+    result = SimulationResult(t, data, ns, na, nr, code)
+    if on_failure == "raise" and _checks.is_concrete(code) and not result.success:
+        from ..errors import SimulationError
+
+        err = SimulationError(f"simulation failed: {'; '.join(s for s in result.status if s != 'success')}")
+        err.result = result
+        raise err
+    return result
