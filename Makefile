@@ -39,6 +39,7 @@ bench: setup
 	$(PY) benchmarks/bench_evaluate.py --rust
 	$(PY) benchmarks/bench_simulate.py
 	$(PY) benchmarks/bench_opensim4.py
+	$(PY) benchmarks/bench_jax.py
 
 clean:
 	rm -rf $(VENV) target
