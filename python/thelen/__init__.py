@@ -15,6 +15,7 @@ from . import curves, io, reference
 from ._core import MAX_THREADS
 from .model import OUTPUTS, OUTPUTS_OPENSIM4, Evaluation, derivatives, evaluate
 from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equilibrium_fiber_length, simulate
+from .fit import FitResult, fit  # imports jax only when called (the jax extra)
 
 __all__ = [
     "MuscleParams",
@@ -37,6 +38,8 @@ __all__ = [
     "SIM_OUTPUTS",
     "SIM_OUTPUTS_OPENSIM4",
     "equilibrium_fiber_length",
+    "fit",
+    "FitResult",
     "curves",
     "io",
     "reference",
@@ -47,5 +50,7 @@ __all__ = [
     "FileFormatError",
     "UnknownMuscleError",
 ]
+
+
 
 __version__ = "0.1.0"
