@@ -92,3 +92,63 @@ def test_bad_input_names_the_argument(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         thelen.fit(START, T, EXC, MTU, **args)
+
+
+# ---------------------------------------------------------------------------
+# thelen fit (the command line)
+# ---------------------------------------------------------------------------
+def test_cli_fit_writes_the_fitted_values_into_a_copy(tmp_path):
+    import difflib
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from thelen.cli import main
+    from thelen.io import read_osim, write_sto
+
+    model_path = Path(__file__).parent / "data" / "models" / "arm26.osim"
+    model = read_osim(model_path)
+    name = "TRIlong"
+    p = model[name]
+    true = p.replace(optimal_fiber_length=p.optimal_fiber_length * 1.04)
+    t = np.linspace(0.0, 0.3, 61)
+    u = np.where(t < 0.1, 0.05, np.where(t < 0.2, 0.9, 0.3))
+    exc = Signal.linear(t, u)
+    lmt = true.tendon_slack_length * 1.02 + true.optimal_fiber_length * np.cos(true.pennation_angle_at_optimal) + 0.005 * np.sin(10 * t)
+    truth = thelen.simulate(true, t, exc, Signal.cubic(t, lmt), rtol=1e-12)
+    write_sto(tmp_path / "exc.sto", (t, {name: u}))
+    write_sto(tmp_path / "len.sto", (t, {name: lmt}))
+    write_sto(tmp_path / "meas.sto", (t, {f"/forceset/{name}/tendon_force": truth.tendon_force,
+                                          f"/forceset/{name}/fiber_length": truth.fiber_length}))
+    out = tmp_path / "fitted.osim"
+    res = CliRunner().invoke(main, ["fit", str(model_path), "--muscle", name, "--excitation", str(tmp_path / "exc.sto"),
+                                    "--mtu-length", str(tmp_path / "len.sto"), "--measured", str(tmp_path / "meas.sto"),
+                                    "--free", "optimal_fiber_length", "--rtol", "1e-10", "-o", str(out),
+                                    "--plot", str(tmp_path / "fit.png")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "fit.png").stat().st_size > 0
+    assert "converged" in res.output
+    fitted = read_osim(out)[name]
+    assert abs(fitted.optimal_fiber_length - true.optimal_fiber_length) <= 1e-6 * true.optimal_fiber_length
+    before = model_path.read_text(encoding="utf-8").splitlines()
+    after = out.read_text(encoding="utf-8").splitlines()
+    changed = [d for d in difflib.unified_diff(before, after, lineterm="", n=0) if d[:1] in "+-" and d[:3] not in ("+++", "---")]
+    assert len(changed) == 2 and all("optimal_fiber_length" in d for d in changed), changed
+
+
+def test_cli_fit_bad_free_name_is_one_line(tmp_path):
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from thelen.cli import main
+    from thelen.io import write_sto
+
+    model_path = Path(__file__).parent / "data" / "models" / "arm26.osim"
+    t = np.linspace(0.0, 0.1, 11)
+    write_sto(tmp_path / "meas.sto", (t, {"/forceset/TRIlong/tendon_force": np.ones(t.size)}))
+    res = CliRunner().invoke(main, ["fit", str(model_path), "--muscle", "TRIlong", "--excitation", "0.5", "--mtu-length", "0.3",
+                                    "--measured", str(tmp_path / "meas.sto"), "--free", "optimal_fiber", "-o", str(tmp_path / "f.osim")])
+    assert res.exit_code != 0
+    assert "free" in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "f.osim").exists()

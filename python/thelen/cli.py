@@ -1355,3 +1355,104 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
         click.echo(_table(["muscle", "peak tendon force (N)", "fiber length (mm)", "activation", "formulation"], rows,
                           "lrrrl"))
         click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))
+
+
+# -- fit (the jax extra; the logic is thelen.fit's, python/thelen/fit.py) ---------------------------------
+FIT_HELP = """Fit parameters of one muscle to measured traces, and write them into a copy of MODEL.
+
+The muscle is simulated with thelen.jax (the jax extra: pip install
+thelen[jax]) under --excitation (a value, a controls .xml or a .sto table, as
+for `thelen simulate`) and --mtu-length (a value or a .sto table, natural
+cubic spline), and its --free parameters (comma-separated field names, e.g.
+optimal_fiber_length,tendon_slack_length) are estimated by least squares
+against every quantity of the muscle in --measured (a .sto table with columns
+such as /forceset/NAME/tendon_force and /forceset/NAME/fiber_length, as
+`thelen simulate` writes them), at its rows' times. The output is a copy of
+MODEL with the fitted values in the muscle's properties, every other byte
+unchanged; --plot draws measured against fitted. A fit that does not
+converge, or whose parameters the traces do not determine, writes nothing
+and exits with status 1.
+
+\b
+Example:
+  thelen fit arm26.osim --muscle TRIlong --excitation 0.5 --mtu-length lengths.sto \\
+      --measured trial.sto --free optimal_fiber_length,tendon_slack_length -o fitted.osim
+"""
+
+
+@main.command("fit", help=FIT_HELP, short_help="Fit a muscle's parameters to measured traces (the jax extra).")
+@click.argument("model", metavar="MODEL.osim")
+@click.option("--muscle", required=True, metavar="NAME", help="The muscle to fit.")
+@click.option("--excitation", required=True, metavar="FILE.xml|FILE.sto|VALUE", help="Its excitation.")
+@click.option("--mtu-length", "mtu_length", required=True, metavar="FILE.sto|VALUE", help="Its muscle-tendon length, m.")
+@click.option("--measured", required=True, metavar="FILE.sto", help="The measured quantities of the muscle.")
+@click.option("--free", required=True, metavar="NAMES", help="Comma-separated fields to fit.")
+@click.option("--rtol", type=FINITE, default=1e-8, show_default=True, help="Relative tolerance of the simulations.")
+@click.option("-o", "--output", "output", required=True, metavar="FITTED.osim", help="The model with the fitted values.")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw measured against fitted (.png, .pdf or .svg).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary.")
+@_formulation_option
+def fit_command(model, muscle, excitation, mtu_length, measured, free, rtol, output, plot_path, quiet, formulation):
+    from .fit import fit as run_fit, plot_fit, write_fitted_osim
+    from .io import read_sto
+    from .simulation import SIM_OUTPUTS_OF
+
+    out = _check_output(output, (".osim",), "fitted model")
+    png = _check_output(plot_path, (".png", ".pdf", ".svg"), "plot")
+    _refuse_overwriting_inputs({"-o": output, "--plot": plot_path},
+                               {"MODEL": model, "--excitation": excitation, "--mtu-length": mtu_length, "--measured": measured})
+    if png is not None:
+        _plot_module()
+    m = _read_model(model, formulation)
+    names = _select(m, [muscle])
+    if len(names) != 1:
+        raise _fail(f"--muscle: name one muscle, got {', '.join(names)}")
+    name = names[0]
+    params = m[name]
+    table = read_sto(_check_input(measured, "the measured traces"))
+    t = np.asarray(table.time, dtype=float)
+    traces = {}
+    for q in SIM_OUTPUTS_OF[params.formulation]:
+        if q in ("excitation", "mtu_length", "mtu_speed"):  # inputs, not measurements
+            continue
+        try:
+            traces[q] = np.asarray(table.muscle_column(name, q), dtype=float)
+        except (FileFormatError, ValueError, KeyError):
+            continue
+    if not traces:
+        raise _fail(f"{table.path}: no column of muscle {name!r} is a quantity of the model (e.g. /forceset/{name}/tendon_force)")
+    exc_groups, _, _ = _excitation(excitation, [name], unit=params.formulation == "opensim2")
+    exc_sig = exc_groups[0][1]
+    value = _as_number(mtu_length)
+    if value is not None:
+        if not (value > 0 and np.isfinite(value)):
+            raise _fail(f"--mtu-length must be a finite number > 0 m, got {value:g}")
+        mtu_sig = Signal.constant(value)
+    else:
+        mt, cols = _mtu_table(mtu_length, [name])
+        mtu_sig = Signal.cubic(mt.time, cols[0])
+    exc_sig = exc_sig.row(0) if exc_sig.n_muscles else exc_sig
+    free_names = [f.strip() for f in free.split(",") if f.strip()]
+    try:
+        result = run_fit(params, t, exc_sig, mtu_sig, measured=traces, free=free_names, rtol=rtol)
+    except ImportError as exc:
+        raise _fail(str(exc)) from None
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
+    if not result.success:
+        raise _fail(f"fit of {name!r}: {result.status}: {result.message}")
+    outputs = _Outputs()
+    try:
+        if png is not None:
+            outputs.figure(lambda p, fmt: plot_fit(t, traces, result, p, format=fmt, title=f"{m.path.name}: {name}"), png)
+        fields = {k: v for k, v in result.values.items() if k in params.FIELDS}
+        write_fitted_osim(m, name, fields, out)
+        outputs.publish()
+    finally:
+        outputs.discard()
+    if not quiet:
+        rows = [[k, f"{getattr(params, k):.6g}", f"{v:.6g}", f"{result.standard_errors[k]:.3g}"] for k, v in result.values.items()]
+        click.echo(f"fitted {name} of {m.path.name} to {', '.join(traces)} ({t.size} rows): {result.status}, "
+                   f"{result.n_simulations} simulations")
+        click.echo(_table(["parameter", "start", "fitted", "standard error"], rows, "lrrr"))
+        click.echo(f"wrote {out}" + (f" and {png}" if png is not None else ""))

@@ -44,7 +44,7 @@ import numpy as np
 from .params import BaseParams
 from .simulation import SIM_OUTPUTS_OF
 
-__all__ = ["fit", "FitResult"]
+__all__ = ["fit", "FitResult", "write_fitted_osim", "plot_fit"]
 
 _STATE = ("initial_activation", "initial_fiber_length")
 IDENTIFIABILITY = 1e-8
@@ -360,3 +360,75 @@ def _result(params, free, theta0, x, r, J, history, status, n_sim, meas, w, name
         n_simulations=n_sim, non_identifiable=non_ident, message=message,
         initial_activation=values.get("initial_activation", a_given), initial_fiber_length=values.get("initial_fiber_length", l_given),
     )
+
+
+# ---------------------------------------------------------------------------
+# A fitted model file, and the figure (used by ``thelen fit``)
+# ---------------------------------------------------------------------------
+def write_fitted_osim(model, muscle: str, values: Mapping[str, float], target) -> None:
+    """Write a copy of ``model``'s file (an ``OsimModel``) to ``target`` with the fitted ``values``
+    of ``muscle``'s fields: each property's text replaced where the muscle's element has it, else
+    the property added at the end of the element; every other byte of the file unchanged.
+    Written to a temporary file in the target's folder, then renamed (complete or absent)."""
+    import os
+    import re
+    import secrets
+    from pathlib import Path
+
+    from .io.osim import _reading
+
+    src = Path(model.path)
+    text = src.read_text(encoding="utf-8")
+    tag = model.muscle_types[muscle]
+    formulation = model.formulation[muscle][0]
+    table = _reading(tag, model.version, formulation)[0]
+    pattern = re.compile(rf'<{re.escape(tag)}\b[^>]*\bname\s*=\s*"{re.escape(muscle)}"[^>]*>(.*?)</{re.escape(tag)}\s*>', re.S)
+    hits = list(pattern.finditer(text))
+    if len(hits) != 1:
+        raise ValueError(f"{src}: expected one <{tag} name=\"{muscle}\"> element, found {len(hits)}")
+    body_start, body_end = hits[0].span(1)
+    body = text[body_start:body_end]
+    for field_name, value in values.items():
+        names = table.get(field_name)
+        if not names:
+            raise ValueError(f"{src}: {field_name} is not a property of a {tag} read as {formulation}")
+        shown = repr(float(value))
+        for n in names:
+            prop = re.compile(rf"(<{re.escape(n)}\s*>)([^<]*)(</{re.escape(n)}\s*>)")
+            if prop.search(body):
+                body = prop.sub(lambda m: m.group(1) + shown + m.group(3), body, count=1)
+                break
+        else:
+            indent = re.search(r"\n([ \t]*)<[A-Za-z]", body)
+            pad = indent.group(1) if indent else "\t\t\t\t"
+            body = body.rstrip() + f"\n{pad}<{names[0]}>{shown}</{names[0]}>\n" + body[len(body.rstrip()):].lstrip("\n")
+    out = text[:body_start] + body + text[body_end:]
+    target = Path(target)
+    tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    try:
+        tmp.write_text(out, encoding="utf-8")
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def plot_fit(t, measured: Mapping[str, np.ndarray], fitted_result, path, format: str | None = None, title: str = "") -> None:
+    """Measured (dots) against the fitted simulation (line), one panel per measured quantity."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(measured)
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 2.6 * len(names)), sharex=True, squeeze=False)
+    for ax, k in zip(axes[:, 0], names):
+        ax.plot(t, measured[k], ".", ms=3, label="measured")
+        ax.plot(t, np.asarray(measured[k]) + np.asarray(fitted_result.residuals[k]), "-", lw=1.2, label="fitted")
+        ax.set_ylabel(k)
+        ax.legend(loc="best", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, format=format)
+    plt.close(fig)
