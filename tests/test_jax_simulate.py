@@ -85,7 +85,7 @@ def test_simulate_bad_arguments():
 
 def test_simulate_reports_failure():
     p, exc, mtu = scenario("opensim2")
-    with pytest.raises(thelen.SimulationError, match="max_steps"):
+    with pytest.raises(thelen.SimulationError, match="max steps"):
         tj.simulate(p, T_OUT, exc, mtu, max_steps=5)
     r = tj.simulate(p, T_OUT, exc, mtu, max_steps=5, on_failure="return")
     assert not r.success and r.status[0].startswith("failed")

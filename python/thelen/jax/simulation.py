@@ -112,10 +112,18 @@ class SimulationResult:
     @property
     def status(self) -> list[str]:
         codes = np.atleast_1d(np.asarray(self.result_code))
-        return ["success" if c == 0 else f"failed: {diffrax.RESULTS[int(c)] if False else _RESULT_TEXT.get(int(c), 'diffrax result ' + str(int(c)))}" for c in codes]
+        return ["success" if c == 0 else f"failed: {_RESULT_TEXT.get(int(c), 'diffrax result code ' + str(int(c)))}" for c in codes]
 
 
-_RESULT_TEXT = {1: "max_steps reached (raise max_steps)", 2: "the step size fell below its minimum", 3: "an implicit solve failed to converge"}
+def _result_texts() -> dict[int, str]:
+    """diffrax's result codes (diffrax.RESULTS), in words (its own names)."""
+    try:
+        return {int(item._value): name.replace("_", " ") for name, item in diffrax.RESULTS._name_to_item.items()}
+    except Exception:  # pragma: no cover - another diffrax layout
+        return {}
+
+
+_RESULT_TEXT = _result_texts()
 
 
 def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps):
