@@ -17,6 +17,7 @@ from .model import OUTPUTS, OUTPUTS_OPENSIM4, Evaluation, derivatives, evaluate
 from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equilibrium_fiber_length, simulate
 from .compare import Comparison, compare
 from .muscles import Muscles
+from .fit import FitResult, fit  # imports jax only when called (the jax extra)
 
 __all__ = [
     "MuscleParams",
@@ -42,6 +43,8 @@ __all__ = [
     "compare",
     "Comparison",
     "Muscles",
+    "fit",
+    "FitResult",
     "curves",
     "io",
     "reference",

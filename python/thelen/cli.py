@@ -671,3 +671,9 @@ def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output:
             for i, n in enumerate(r.names)]
     click.echo(text.table(["muscle", "mtu_length (m)", "max |mtu_speed| (m/s)"], rows, "lrr"))
     click.echo("wrote " + " and ".join(str(p) for p in written))
+
+
+# -- fit (the jax extra; the command in thelen.fit_cli, the logic in thelen.fit) ----------------------------
+from .fit_cli import fit_command  # noqa: E402
+
+main.add_command(fit_command, "fit")
