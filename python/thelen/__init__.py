@@ -8,7 +8,7 @@ J Biomech Eng 125:70-77.
 
 from __future__ import annotations
 
-from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, ThelenError, UnknownMuscleError
+from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, SweepError, ThelenError, UnknownMuscleError
 from .params import DEFAULTS, DEFAULTS_OPENSIM4, FIELDS, FIELDS_OPENSIM4, FORMULATIONS, BaseParams, MuscleParams, MuscleParams4, params_class
 from .signal import Signal
 from . import curves, io, reference
@@ -17,6 +17,8 @@ from .model import OUTPUTS, OUTPUTS_OPENSIM4, Evaluation, derivatives, evaluate
 from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equilibrium_fiber_length, simulate
 from .compare import Comparison, compare
 from .muscles import Muscles
+from . import sampling
+from .sweep import Scenario, sweep  # the function thelen.sweep (the module: import thelen.sweep's names with from)
 
 __all__ = [
     "MuscleParams",
@@ -42,6 +44,9 @@ __all__ = [
     "compare",
     "Comparison",
     "Muscles",
+    "sweep",
+    "Scenario",
+    "sampling",
     "curves",
     "io",
     "reference",
@@ -52,6 +57,7 @@ __all__ = [
     "SimulationError",
     "FileFormatError",
     "UnknownMuscleError",
+    "SweepError",
 ]
 
 #: The version, written once: the crates' (Cargo.toml [workspace.package]), which maturin also gives the wheel.

@@ -46,6 +46,7 @@ __all__ = [
     "UnknownMuscleError",
     "NameMismatchError",
     "MissingExtraError",
+    "SweepError",
 ]
 
 
@@ -147,3 +148,7 @@ class NameMismatchError(FileFormatError):
 
 class MissingExtraError(ThelenError, ImportError):
     """An optional dependency is not installed; the message names the extra to install."""
+
+
+class SweepError(ThelenError, ValueError):
+    """A sweep's store that cannot be used: unreadable, or belonging to a different sweep."""
