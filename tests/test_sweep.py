@@ -298,23 +298,32 @@ def test_cli_sweep_and_summary(tmp_path):
     assert png.stat().st_size > 1000
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--vary", "optimal_fiber_length"], "--vary"),
-    (["--vary", "optimal_length=±10%"], "optimal_length"),
-    (["--vary", "optimal_fiber_length=±200%"], "optimal_fiber_length"),
-    (["--samples", "0"], "--samples"),
-    (["--muscle", "nobody"], "nobody"),
+@pytest.mark.parametrize("change, needle", [
+    ({"--vary": "optimal_fiber_length"}, "--vary 'optimal_fiber_length': expected FIELD=SPREAD"),
+    ({"--vary": "optimal_length=±10%"}, "optimal_length"),
+    ({"--vary": "optimal_fiber_length=±200%"}, "spread of optimal_fiber_length: the low end"),
+    ({"--vary": "flen=ten"}, "spread of flen"),
+    ({"--samples": "0"}, "--samples"),
+    ({"--muscle": "nobody"}, "nobody"),
+    ({"--excitation": "1.5"}, "excitation"),
+    ({"--mtu-length": "-0.3"}, "--mtu-length"),
+    ({"--t1": None}, "--t1 is needed"),
+    ({"--excitation": "missing.xml"}, "missing.xml"),
+    ({"-o": None}, "needs -o"),
+    ({"--summary": "x.zarr"}, "--summary reads a finished sweep"),
 ])
-def test_cli_bad_input_is_one_line(tmp_path, args, needle):
-    base = ["sweep", MODEL, "--muscle", "soleus_r", "--vary", "flen=±5%", "--samples", "4", "--excitation", "0.5",
-            "--mtu-length", "0.33", "--t1", "0.1", "-o", tmp_path / "x.zarr"]
-    for i, a in enumerate(args):
-        if a.startswith("--") and a in base and a != "--vary":
-            j = base.index(a)
-            base[j + 1] = args[i + 1]
-    extra = [a for k, a in enumerate(args) if not (args[k - (k % 2)] in base and args[k - (k % 2)] != "--vary")]
-    res = cli(*(base + extra))
-    assert res.exit_code != 0
+def test_cli_bad_input_is_one_line(tmp_path, monkeypatch, change, needle):
+    monkeypatch.chdir(tmp_path)
+    opts = {"--muscle": "soleus_r", "--vary": "flen=±5%", "--samples": "4", "--excitation": "0.5",
+            "--mtu-length": "0.33", "--t1": "0.05", "-o": "x.zarr", **change}
+    args = ["sweep", MODEL] + [x for k, v in opts.items() if v is not None for x in (k, v)]
+    res = cli(*args)
+    assert res.exit_code == 1, res.output
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("thelen: error: ") and needle in lines[0], res.stderr
     assert not (tmp_path / "x.zarr").exists() and not (tmp_path / "x.zarr.partial").exists()
+
+
+def test_cli_summary_of_no_store(tmp_path):
+    res = cli("sweep", "--summary", tmp_path / "none.zarr")
+    assert res.exit_code == 1 and "no such Zarr store" in res.stderr

@@ -671,3 +671,67 @@ def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output:
             for i, n in enumerate(r.names)]
     click.echo(text.table(["muscle", "mtu_length (m)", "max |mtu_speed| (m/s)"], rows, "lrr"))
     click.echo("wrote " + " and ".join(str(p) for p in written))
+
+
+# -- sweep (its logic: thelen.sweep_cli) -------------------------------------------------------------------------
+SWEEP_HELP = """Sample a muscle's parameters, simulate every set, and write per-set summaries (or summarize a sweep).
+
+\b
+  thelen sweep MODEL.osim --muscle NAME --vary FIELD=SPREAD [--vary ...] --samples N
+      --excitation FILE.xml|FILE.sto|VALUE --mtu-length FILE.sto|VALUE -o SWEEP.zarr
+  thelen sweep --summary SWEEP.zarr [--plot SUMMARY.png]
+
+\b
+--vary FIELD=SPREAD: a parameter of the muscle (snake_case, as 'thelen info'
+  lists them) and how far it varies around the model's value: '±10%' (or
+  '+-10%', '10%'), relative; 'LOW:HIGH', absolute bounds. For --sampler normal
+  a relative spread is the standard deviation, 'MEAN:SD' absolute. Sets the
+  model forbids (a negative length...) are refused before any work.
+--sampler: lhs (Latin hypercube, the default), uniform or normal; --rng: the
+  integer that makes the draws reproducible.
+Inputs as for 'thelen simulate' (the muscle's column); times: --t0, --t1 (the
+  span of the input files by default), --dt (default 1 ms).
+Summaries per set: peak tendon force and its time, tendon force impulse, mean
+  fiber length, success and status (a failing set is recorded, never dropped),
+  solver statistics. Written chunk by chunk to the Zarr store (SWEEP.zarr.partial
+  while it runs); run the same command again after an interruption and it resumes.
+--scheduler tcp://HOST:PORT runs the chunks on that Dask cluster.
+--summary: each summary's statistics, its first-order sensitivity index to each
+  varied parameter (thelen.sensitivity documents the estimator), and with --plot
+  each summary against each parameter. Needs: pip install 'thelen[sweep]'.
+
+\b
+Example:
+  thelen sweep gait2392.osim --muscle soleus_r --vary optimal_fiber_length=±10% \\
+      --vary tendon_slack_length=±5% --samples 10000 --excitation controls.xml \\
+      --mtu-length Length.sto -o sweep.zarr
+  thelen sweep --summary sweep.zarr --plot summary.png
+"""
+
+
+@main.command(help=SWEEP_HELP, short_help="Parameter sweep of one muscle (Monte Carlo, sensitivity), or its summary.")
+@click.argument("model", metavar="[MODEL.osim]", required=False)
+@click.option("--muscle", metavar="NAME", help="The muscle whose parameters vary.")
+@click.option("--vary", "vary", multiple=True, metavar="FIELD=SPREAD", help="A parameter and its spread (repeat).")
+@click.option("--samples", type=click.INT, metavar="N", help="Number of parameter sets.")
+@click.option("--sampler", type=click.Choice(["lhs", "uniform", "normal"]), default="lhs", show_default=True)
+@click.option("--rng", type=click.INT, default=0, show_default=True, help="Integer making the draws reproducible.")
+@click.option("--excitation", metavar="FILE.xml|FILE.sto|VALUE", help="Excitation (as for simulate).")
+@click.option("--mtu-length", "mtu_length", metavar="FILE.sto|VALUE", help="Muscle-tendon length, m (as for simulate).")
+@click.option("--t0", type=FINITE, help="Start time, s.")
+@click.option("--t1", type=FINITE, help="End time, s.")
+@click.option("--dt", type=FINITE, help="Output interval, s (default 0.001).")
+@click.option("--rtol", type=FINITE, default=1e-8, show_default=True, help="Relative tolerance of the integrator.")
+@click.option("--chunk", type=click.INT, default=1000, show_default=True, help="Parameter sets per chunk.")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", help="Run on this Dask scheduler.")
+@click.option("-o", "--output", "output", metavar="SWEEP.zarr", help="The Zarr store to write.")
+@click.option("--summary", metavar="SWEEP.zarr", help="Summarize this finished sweep instead.")
+@click.option("--plot", "plot_path", metavar="OUT.png", help="With --summary: draw each summary against each parameter.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress and no summary line.")
+@_formulation_option
+def sweep(model, muscle, vary, samples, sampler, rng, excitation, mtu_length, t0, t1, dt, rtol, chunk, scheduler, output,
+          summary, plot_path, quiet, formulation):
+    from .sweep_cli import run_command
+
+    run_command(model, muscle, vary, samples, sampler, rng, excitation, mtu_length, t0, t1, dt, rtol, chunk, scheduler,
+                output, summary, plot_path, quiet, formulation)

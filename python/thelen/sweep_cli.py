@@ -1,0 +1,222 @@
+"""What ``thelen sweep`` does (``thelen.cli`` only declares its options).
+
+``thelen sweep MODEL --muscle NAME --vary FIELD=SPREAD ... --samples N
+--excitation ... --mtu-length ... -o sweep.zarr`` samples N parameter sets
+of one muscle of MODEL around its own values (``thelen.sampling``; Latin
+hypercube by default), simulates each through the excitation and
+muscle-tendon length given (``thelen.sweep``, in-process or on the Dask
+scheduler of ``--scheduler``) and writes the per-set summaries to a Zarr
+store, resumably: run the same command again after an interruption and it
+goes on where it stopped.
+
+``thelen sweep --summary sweep.zarr [--plot summary.png]`` prints each
+summary's statistics and its first-order sensitivity index to each varied
+parameter (``thelen.sensitivity``), and draws each summary against each
+parameter.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .sampling import SAMPLERS, parse_spread
+from .signal import Signal
+
+__all__ = ["run_command", "parse_vary", "SAMPLER_NAMES"]
+
+#: ``--sampler`` names (``lhs`` is ``latin_hypercube``).
+SAMPLER_NAMES = {"lhs": "latin_hypercube", "latin_hypercube": "latin_hypercube", "uniform": "uniform", "normal": "normal"}
+
+
+def _fail(message: str):
+    from .cli import CliError
+
+    return CliError(message)
+
+
+def parse_vary(items: Sequence[str]) -> dict[str, str]:
+    """``--vary FIELD=SPREAD`` options as {field: spread text}; a malformed one is an error naming it."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not spec.strip():
+            raise _fail(f"--vary {item!r}: expected FIELD=SPREAD, e.g. optimal_fiber_length=±10% or "
+                        "tendon_slack_length=0.24:0.26")
+        if name in out:
+            raise _fail(f"--vary {name} is given twice")
+        try:
+            parse_spread(name, spec)
+        except ValueError as exc:
+            raise _fail(f"--vary {item!r}: {exc}") from None
+        out[name] = spec
+    return out
+
+
+def _number(text: str) -> float | None:
+    from .io._numbers import decimal
+
+    return decimal(text)
+
+
+def _excitation(spec: str, muscle: str) -> Signal:
+    value = _number(spec)
+    if value is not None:
+        if not np.isfinite(value):
+            raise _fail(f"--excitation must be finite, got {spec}")
+        return Signal.constant(value)
+    from .io import read_controls, read_sto
+    from .io.controls import controls_for
+
+    p = Path(spec)
+    if p.suffix.lower() == ".xml":
+        return controls_for(read_controls(p), muscle)
+    table = read_sto(p)
+    return Signal.linear(table.time, table.muscle_column(muscle, "excitation"))
+
+
+def _mtu_length(spec: str, muscle: str) -> Signal:
+    value = _number(spec)
+    if value is not None:
+        if not (np.isfinite(value) and value > 0):
+            raise _fail(f"--mtu-length must be a finite number > 0 m, got {spec}")
+        return Signal.constant(value)
+    from .io import read_sto
+
+    table = read_sto(Path(spec))
+    try:
+        return Signal.cubic(table.time, table.muscle_column(muscle))
+    except ValueError as exc:
+        raise _fail(f"{spec}: the muscle-tendon lengths of {muscle}: {exc}") from None
+
+
+def _times(t0: float | None, t1: float | None, dt: float | None, signals: Sequence[Signal]) -> np.ndarray:
+    lo = max([s.span[0] for s in signals] + [-np.inf])
+    hi = min([s.span[1] for s in signals] + [np.inf])
+    t0 = (lo if np.isfinite(lo) else 0.0) if t0 is None else t0
+    if t1 is None:
+        if not np.isfinite(hi):
+            raise _fail("--t1 is needed: the excitation and the muscle-tendon length are constants")
+        t1 = hi
+    if not t1 > t0:
+        raise _fail(f"--t1 ({t1:g}) must be after --t0 ({t0:g})")
+    dt = 0.001 if dt is None else dt
+    if not dt > 0:
+        raise _fail(f"--dt must be > 0 s, got {dt:g}")
+    k = int(np.floor((t1 - t0) / dt + 1e-9))
+    if k > 10_000_000:
+        raise _fail(f"--dt {dt:g} gives {k} output times over [{t0:g}, {t1:g}] s; ask for fewer")
+    t = t0 + dt * np.arange(k + 1)
+    if t[-1] < t1 - 1e-9 * dt:
+        t = np.append(t, t1)
+    return t
+
+
+def _summary(path: str, plot: str | None, quiet: bool) -> None:
+    import click
+
+    from .cli import _table  # noqa: PLC0415  (the table format of the other commands)
+    from .sensitivity import plot_summary, summarize
+    from .sweep import open_store
+
+    try:
+        ds = open_store(path)
+    except ImportError as exc:
+        raise _fail(str(exc)) from None
+    target = None
+    if plot is not None:
+        target = Path(plot)
+        if target.suffix.lower() not in (".png", ".pdf", ".svg"):
+            raise _fail(f"--plot {plot}: expected a .png, .pdf or .svg file")
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise _fail("--plot needs matplotlib: pip install 'thelen[plot]'") from None
+    sh, srows, ih, irows = summarize(ds)
+    n = ds.sizes["sample"]
+    ok = int(np.asarray(ds["success"].values).sum())
+    click.echo(f"{path}: {n} parameter sets ({ds.attrs.get('formulation')}), {ok} succeeded; varied: "
+               f"{', '.join(ds.attrs.get('varied', [])) or 'none'}")
+    click.echo(f"scenario: {ds.attrs.get('scenario', '?')}")
+    click.echo(_table(sh, srows, "llrrrrr"))
+    click.echo("")
+    click.echo("first-order sensitivity indices S_i = Var(E[summary | parameter]) / Var(summary) (binned given-data "
+               "estimator, see thelen.sensitivity):")
+    click.echo(_table(ih, irows, "l" + "r" * (len(ih) - 1)))
+    failed = [(i, s) for i, s in enumerate(np.asarray(ds["status"].values)) if s != "success"]
+    for i, s in failed[:5]:
+        click.echo(f"failed: set {i}: {s}")
+    if len(failed) > 5:
+        click.echo(f"failed: ... and {len(failed) - 5} more sets")
+    if target is not None:
+        tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+        try:
+            plot_summary(ds, tmp, format=target.suffix.lstrip(".").lower())
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+        click.echo(f"wrote {target}")
+
+
+def run_command(model: str | None, muscle: str | None, vary: Sequence[str], samples: int | None, sampler: str,
+                rng: int, excitation: str | None, mtu_length: str | None, t0: float | None, t1: float | None,
+                dt: float | None, rtol: float, chunk: int, scheduler: str | None, output: str | None,
+                summary: str | None, plot: str | None, quiet: bool, formulation: str | None) -> None:
+    """The ``thelen sweep`` command (see the module docstring)."""
+    import click
+
+    if summary is not None:
+        given = [o for o, v in (("MODEL", model), ("--muscle", muscle), ("--vary", vary), ("--samples", samples),
+                                ("--excitation", excitation), ("--mtu-length", mtu_length), ("-o", output),
+                                ("--scheduler", scheduler)) if v]
+        if given:
+            raise _fail(f"--summary reads a finished sweep: {', '.join(given)} are for running one")
+        return _summary(summary, plot, quiet)
+    if plot is not None:
+        raise _fail("--plot goes with --summary")
+    missing = [o for o, v in (("MODEL", model), ("--muscle", muscle), ("--vary", vary), ("--samples", samples),
+                              ("--excitation", excitation), ("--mtu-length", mtu_length), ("-o", output)) if not v]
+    if missing:
+        raise _fail(f"sweep needs {', '.join(missing)} (or --summary SWEEP.zarr)")
+    if samples is not None and samples < 1:
+        raise _fail(f"--samples must be >= 1, got {samples}")
+    if chunk < 1:
+        raise _fail(f"--chunk must be >= 1, got {chunk}")
+    if rng < 0:
+        raise _fail(f"--rng must be >= 0, got {rng}")
+    spreads = parse_vary(vary)
+    out = Path(output)
+    for label, path in (("MODEL", model), ("--excitation", excitation), ("--mtu-length", mtu_length)):
+        if path is not None and _number(path) is None and Path(path).exists() and out.exists() and out.resolve() == Path(path).resolve():
+            raise _fail(f"-o {output} is the same file as {label}")
+    for mod in ("xarray", "zarr", "dask") + (("distributed",) if scheduler else ()):
+        try:
+            __import__(mod)
+        except ImportError:
+            raise _fail(f"thelen sweep needs {mod}: pip install 'thelen[sweep]'") from None
+
+    from . import sweep as run_sweep
+    from .io import read_osim
+    from .sweep import Scenario
+
+    m = read_osim(model, formulation)
+    base = m[muscle]
+    try:
+        sets = SAMPLERS[SAMPLER_NAMES[sampler]](base, spreads, samples, rng=rng)
+    except ValueError as exc:
+        raise _fail(f"--vary: {exc}") from None
+    exc_sig = _excitation(excitation, muscle)
+    mtu_sig = _mtu_length(mtu_length, muscle)
+    t = _times(t0, t1, dt, [exc_sig, mtu_sig])
+    scenario = Scenario(t, exc_sig, mtu_sig, rtol=rtol)
+    ds = run_sweep(sets, scenario, chunk=chunk, store=out, scheduler=scheduler, progress=not quiet)
+    if not quiet:
+        ok = int(np.asarray(ds["success"].values).sum())
+        click.echo(f"swept {samples} parameter sets of {muscle} ({base.formulation}) of {Path(model).name} over "
+                   f"[{t[0]:g}, {t[-1]:g}] s: {ok} succeeded, {samples - ok} failed (recorded); wrote {out}")
+        click.echo(f"summarize: thelen sweep --summary {out} --plot summary.png")
