@@ -68,6 +68,7 @@ bench: setup
 	$(PY) benchmarks/bench_opensim4.py
 	$(PY) benchmarks/bench_calls.py
 	$(PY) benchmarks/bench_trial.py
+	$(PY) benchmarks/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) target

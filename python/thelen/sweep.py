@@ -512,16 +512,21 @@ def _create_store(path: Path, p, t, outputs, reductions, attrs, chunk: int, n_ch
         raise
 
 
-def _write_chunk(path: Path, i: int, a: int, b: int, out: dict[str, np.ndarray], variables) -> None:
-    import xarray as xr
+class _StoreWriter:
+    """Writes chunks into a store created by _create_store: each chunk's variables, then its chunk_done flag."""
 
-    data = {}
-    for name, (dims, _) in variables.items():
-        v = out[name]
-        data[name] = (dims, v.astype(np.dtypes.StringDType()) if name == "status" else v)
-    xr.Dataset(data).to_zarr(path, region={"sample": slice(a, b)}, consolidated=False)
-    xr.Dataset({"chunk_done": (("chunk",), np.array([True]))}).to_zarr(path, region={"chunk": slice(i, i + 1)},
-                                                                      consolidated=False)
+    def __init__(self, path: Path, variables) -> None:
+        import zarr
+
+        self.group = zarr.open_group(str(path), mode="r+")
+        self.arrays = {name: self.group[name] for name in variables}
+        self.done = self.group["chunk_done"]
+
+    def write(self, i: int, a: int, b: int, out: dict[str, np.ndarray]) -> None:
+        for name, arr in self.arrays.items():
+            v = out[name]
+            arr[a:b] = v.astype(np.dtypes.StringDType()) if name == "status" else v
+        self.done[i] = True
 
 
 # -- progress ----------------------------------------------------------------------------------------
@@ -671,10 +676,12 @@ def sweep(
     bounds = {i: (i * chunk, min(n, (i + 1) * chunk)) for i in range(n_chunks)}
     parts: list[tuple[int, dict[str, np.ndarray]]] = []
 
+    writer = _StoreWriter(partial, variables) if partial is not None else None
+
     def finish(i: int, out: dict[str, np.ndarray]) -> None:
         a, b = bounds[i]
-        if partial is not None:
-            _write_chunk(partial, i, a, b, out, variables)
+        if writer is not None:
+            writer.write(i, a, b, out)
         else:
             parts.append((i, out))
         bar.step()
