@@ -114,6 +114,27 @@ def test_a_failing_set_is_recorded_not_dropped(sets):
     assert np.isnan(ds.peak_tendon_force.values[4]) and np.isfinite(ds.peak_tendon_force.values[3])
 
 
+def test_a_chunk_whose_simulation_raises_is_run_set_by_set(sets, scenario, reference, monkeypatch):
+    """Not expected (the inputs are checked up front), but never fatal: the chunk is run set by set and the set
+    that raises is recorded with its message."""
+    import thelen.simulation as simulation
+
+    real = simulation.simulate
+    bad = float(sets.optimal_fiber_length[9])
+
+    def simulate(params, *args, **kw):
+        if bad in np.atleast_1d(params.optimal_fiber_length):
+            raise ValueError("boom")
+        return real(params, *args, **kw)
+
+    monkeypatch.setattr(simulation, "simulate", simulate)
+    ds = thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=4)
+    assert ds.status.values[9] == "error: boom" and not ds.success.values[9]
+    assert np.isnan(ds.peak_tendon_force.values[9]) and np.isnan(ds.tendon_force.values[9]).all()
+    keep = np.arange(N) != 9
+    xr.testing.assert_identical(ds.isel(sample=keep), reference.isel(sample=keep))
+
+
 def test_user_summaries(sets, scenario):
     ds = thelen.sweep(sets, scenario, chunk=10,
                       reduce={"peak": "peak_tendon_force", "final_force": lambda r: r.tendon_force[:, -1]})
@@ -327,3 +348,18 @@ def test_cli_bad_input_is_one_line(tmp_path, monkeypatch, change, needle):
 def test_cli_summary_of_no_store(tmp_path):
     res = cli("sweep", "--summary", tmp_path / "none.zarr")
     assert res.exit_code == 1 and "no such Zarr store" in res.stderr
+
+
+# -- first-order sensitivity indices ----------------------------------------------------------------------
+def test_first_order_index_estimator():
+    from thelen.sensitivity import first_order_index
+
+    rng = np.random.default_rng(5)
+    x1, x2, x3 = rng.random((3, 5000))
+    y = x1 + 0.5 * x2 ** 2  # Var(x1) = 1/12, Var(0.5 x2^2) = 0.25 * 4/45 = 1/45
+    s1, s2, s3 = (first_order_index(x, y) for x in (x1, x2, x3))
+    v1, v2 = 1 / 12, 1 / 45
+    assert s1 == pytest.approx(v1 / (v1 + v2), abs=0.02) and s2 == pytest.approx(v2 / (v1 + v2), abs=0.02)
+    assert abs(s3) < 0.01  # no effect: about 0 (the bias correction)
+    assert np.isnan(first_order_index([1, 2, 3], [1, 2, 3])) and np.isnan(first_order_index(x1, np.ones(5000)))
+    assert first_order_index(np.append(x1, np.nan), np.append(y, 1.0)) == s1  # non-finite pairs are left out

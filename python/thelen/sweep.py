@@ -258,15 +258,12 @@ def _run_chunk(params: BaseParams, part: dict[str, Any], sim_outputs: Sequence[s
         results = [(np.arange(n), result)]
     except (ThelenError, ValueError, ArithmeticError) as exc:  # not expected (checked up front): then set by set
         results = []
-        first_error = f"error: {exc}"
         for i in range(n):
             try:
-                one = {k: (v if not isinstance(v, (Signal, np.ndarray)) or _rows(v) in (None, 1) else _pick(v, i))
-                       for k, v in part.items()}
-                results.append((np.array([i]), simulate(params[i : i + 1], **one, threads=threads, on_failure="return",
-                                                        outputs=sim_outputs)))
+                results.append((np.array([i]), simulate(params[i : i + 1], **_one_set(part, i, n), threads=threads,
+                                                        on_failure="return", outputs=sim_outputs)))
             except (ThelenError, ValueError, ArithmeticError) as exc_i:
-                results.append((np.array([i]), f"error: {exc_i}" if str(exc_i) else first_error))
+                results.append((np.array([i]), f"error: {exc_i or exc}"))
     out: dict[str, np.ndarray] = {
         "success": np.zeros(n, dtype=bool),
         "status": np.empty(n, dtype=object),
@@ -298,16 +295,18 @@ def _run_chunk(params: BaseParams, part: dict[str, Any], sim_outputs: Sequence[s
     return out
 
 
-def _rows(v: Any) -> int | None:
-    if isinstance(v, Signal):
-        return v.n_muscles
-    return None if v.ndim == 0 else v.size
-
-
-def _pick(v: Any, i: int) -> Any:
-    if isinstance(v, Signal):
-        return Signal(v.kind, v.times, v.values[i : i + 1], v.coef[i : i + 1])
-    return v[i : i + 1]
+def _one_set(part: dict[str, Any], i: int, n: int) -> dict[str, Any]:
+    """simulate()'s arguments for set i of a chunk of n (per-set signals and initial values picked)."""
+    one = dict(part)
+    for k in ("excitation", "mtu_length"):
+        s = part[k]
+        if s.n_muscles is not None:
+            one[k] = Signal(s.kind, s.times, s.values[i : i + 1], s.coef[i : i + 1])
+    for k in ("initial_activation", "initial_fiber_length"):
+        v = part[k]
+        if v is not None and v.ndim == 1 and v.size == n:
+            one[k] = v[i : i + 1]
+    return one
 
 
 # -- arguments ------------------------------------------------------------------------------------------
@@ -702,8 +701,8 @@ def sweep(
 
             try:
                 own = client = Client(scheduler, timeout="30s")
-            except (OSError, TimeoutError) as exc:
-                raise OSError(f"scheduler {scheduler}: cannot connect: {exc}") from None
+            except Exception as exc:  # distributed raises OSError, TimeoutError, ValueError (a bad address)...
+                raise OSError(f"scheduler {scheduler}: cannot connect: {type(exc).__name__}: {exc}") from None
         try:
             _on_dask(client, pending, payload, finish)
         finally:
