@@ -363,3 +363,15 @@ def test_first_order_index_estimator():
     assert abs(s3) < 0.01  # no effect: about 0 (the bias correction)
     assert np.isnan(first_order_index([1, 2, 3], [1, 2, 3])) and np.isnan(first_order_index(x1, np.ones(5000)))
     assert first_order_index(np.append(x1, np.nan), np.append(y, 1.0)) == s1  # non-finite pairs are left out
+
+
+def test_missing_extra_is_one_clear_error(sets, scenario, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "xarray", None)  # as if not installed
+    with pytest.raises(ImportError, match=r"needs xarray: pip install 'thelen\[sweep\]'"):
+        thelen.sweep(sets, scenario)
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    monkeypatch.delitem(sys.modules, "xarray")
+    with pytest.raises(ImportError, match=r"needs distributed: pip install 'thelen\[sweep\]'"):
+        thelen.sweep(sets, scenario, scheduler="tcp://127.0.0.1:1")

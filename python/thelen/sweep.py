@@ -82,6 +82,9 @@ from .signal import Signal, as_signal
 
 __all__ = ["sweep", "Scenario", "REDUCTIONS", "DEFAULT_REDUCE", "STATS", "open_store"]
 
+#: The dtype of the status text in a store (NumPy 2's variable-width strings; object arrays before).
+_TEXT = np.dtypes.StringDType() if hasattr(getattr(np, "dtypes", None), "StringDType") else object
+
 #: Solver statistics recorded per set (those of ``SimulationResult.stats``).
 STATS: tuple[str, ...] = ("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments")
 
@@ -491,7 +494,7 @@ def _create_store(path: Path, p, t, outputs, reductions, attrs, chunk: int, n_ch
         shape = (n,) if dims == ("sample",) else (n, t.size)
         chunks = (chunk,) if dims == ("sample",) else (chunk, t.size)
         if dtype is str:
-            data[name] = (dims, np.full(n, "", dtype=np.dtypes.StringDType()))
+            data[name] = (dims, np.full(n, "", dtype=_TEXT))
         elif dtype is bool:
             data[name] = (dims, da.zeros(shape, dtype=bool, chunks=chunks))
         elif dtype is np.int64:
@@ -524,7 +527,7 @@ class _StoreWriter:
     def write(self, i: int, a: int, b: int, out: dict[str, np.ndarray]) -> None:
         for name, arr in self.arrays.items():
             v = out[name]
-            arr[a:b] = v.astype(np.dtypes.StringDType()) if name == "status" else v
+            arr[a:b] = v.astype(_TEXT) if name == "status" else v
         self.done[i] = True
 
 
