@@ -259,6 +259,9 @@ def _run_chunk(params: BaseParams, part: dict[str, Any], sim_outputs: Sequence[s
     try:
         result = simulate(params, **part, threads=threads, on_failure="return", outputs=sim_outputs)
         results = [(np.arange(n), result)]
+        from ._broadcast import _COLUMNS
+
+        _COLUMNS.pop((id(params), params.shape), None)  # the chunk's columns are not needed again: memory per chunk
     except (ThelenError, ValueError, ArithmeticError) as exc:  # not expected (checked up front): then set by set
         results = []
         for i in range(n):
@@ -384,10 +387,14 @@ def _chunk_size(chunk: Any) -> int:
 
 
 def _digests(p: BaseParams, scenario: Scenario, outputs: Sequence[str], reductions: Sequence[tuple[str, Any]]) -> dict[str, str]:
-    h = hashlib.sha256(p.formulation.encode())
+    h = hashlib.sha256(p.formulation.encode() + repr(p.shape).encode())
     for k in p.FIELDS:
+        v = p._values[k]
         h.update(k.encode())
-        h.update(np.ascontiguousarray(np.broadcast_to(p._values[k], p.shape), dtype="<f8").tobytes())
+        if v.ndim == 0 or (v == v.flat[0]).all():  # one value for all sets, however it was given
+            h.update(np.float64(v.flat[0]).astype("<f8").tobytes())
+        else:
+            h.update(np.ascontiguousarray(v, dtype="<f8").tobytes())
     return {
         "parameters": h.hexdigest(),
         "scenario": scenario.digest(),
@@ -401,12 +408,15 @@ def _varied(p: BaseParams) -> list[str]:
     return [k for k in p.FIELDS if p._values[k].ndim and not (p._values[k] == p._values[k].flat[0]).all()]
 
 
-def _coords(p: BaseParams, t: np.ndarray, outputs: Sequence[str]) -> dict[str, Any]:
+def _coords(p: BaseParams, t: np.ndarray, outputs: Sequence[str], copy: bool = True) -> dict[str, Any]:
+    """The coordinates: sample, time (with trajectories) and every parameter field along sample (copies, or
+    read-only broadcast views for writing a store: a field shared by all sets then takes no memory)."""
     coords: dict[str, Any] = {"sample": np.arange(p.shape[0])}
     if outputs:
         coords["time"] = t
     for k in p.FIELDS:
-        coords[k] = ("sample", np.ascontiguousarray(np.broadcast_to(p._values[k], p.shape), dtype=np.float64))
+        v = np.broadcast_to(np.asarray(p._values[k], dtype=np.float64), p.shape)
+        coords[k] = ("sample", np.array(v) if copy else v)
     return coords
 
 
@@ -504,7 +514,7 @@ def _create_store(path: Path, p, t, outputs, reductions, attrs, chunk: int, n_ch
         encoding[name] = {"chunks": chunks}
     data["chunk_done"] = (("chunk",), np.zeros(n_chunks, dtype=bool), {"sets_per_chunk": int(chunk)})
     encoding["chunk_done"] = {"chunks": (1,)}
-    ds = xr.Dataset(data, coords=_coords(p, t, outputs), attrs=attrs)
+    ds = xr.Dataset(data, coords=_coords(p, t, outputs, copy=False), attrs=attrs)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
         ds.to_zarr(tmp, mode="w-", compute=False, encoding=encoding, consolidated=False)
