@@ -17,7 +17,10 @@ force and its time, impulse, mean fiber length, status, solver statistics).
    clock), and the overhead of Dask against in-process: t_dask / t_inproc - 1
    (target: within 20%). Both results are checked identical. The two engines run alternately,
    ``--repeat`` times each (the best of each counts), so that a machine
-   busy with other work slows both alike.
+   busy with other work slows both alike. The CPU time of each (in-process:
+   this process; Dask: the workers' processes plus this one, which runs the
+   client and the scheduler) is printed too: on a shared machine it shows
+   the work Dask adds better than the wall time does.
 2. Memory bounded by the chunk size, not the number of sets: peak traced
    memory (``tracemalloc``: NumPy's arrays and Python's objects; the Rust
    core's own buffers are per chunk as well) of a sweep written to a Zarr
@@ -84,20 +87,30 @@ def main() -> None:
 
     with LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as client:
         thelen.sweep(sets[:200], sc, chunk=100, client=client)  # warm up the workers (imports)
-        t_in, t_dask = [], []
+        t_in, t_dask, c_in, c_dask = [], [], [], []
+
+        def worker_cpu() -> float:
+            return sum(client.run(time.process_time).values())
+
         for _ in range(a.repeat):  # alternated, so that a busy machine slows both alike; the best of each
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             ref = thelen.sweep(sets, sc, chunk=a.chunk)
             t_in.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            c_in.append(time.process_time() - c0)
+            t0, c0, w0 = time.perf_counter(), time.process_time(), worker_cpu()
             ds = thelen.sweep(sets, sc, chunk=a.chunk, client=client)
             t_dask.append(time.perf_counter() - t0)
-    t_in, t_dask = min(t_in), min(t_dask)
+            c_dask.append(time.process_time() - c0 + worker_cpu() - w0)  # this process (client, scheduler) + workers
+    t_in, t_dask, c_in, c_dask = min(t_in), min(t_dask), min(c_in), min(c_dask)
     same = ds.identical(ref)
-    print(f"in-process (all cores):     {t_in:8.2f} s  {n / t_in:9.0f} muscle-s/s   ({int(ref.success.sum())} succeeded)")
-    print(f"LocalCluster(2 x 1 thread): {t_dask:8.2f} s  {n / t_dask:9.0f} muscle-s/s   identical to in-process: {same}")
+    print(f"in-process (all cores):     {t_in:8.2f} s  {n / t_in:9.0f} muscle-s/s   CPU {c_in:7.2f} s   "
+          f"({int(ref.success.sum())} succeeded)")
+    print(f"LocalCluster(2 x 1 thread): {t_dask:8.2f} s  {n / t_dask:9.0f} muscle-s/s   CPU {c_dask:7.2f} s   "
+          f"identical to in-process: {same}")
     over = t_dask / t_in - 1
-    print(f"Dask overhead: {100 * over:+.1f}% (best of {a.repeat} each; target within 20%: {'met' if over <= 0.2 else 'NOT met'})")
+    print(f"Dask overhead, wall time: {100 * over:+.1f}% (best of {a.repeat} each; target within 20%: "
+          f"{'met' if over <= 0.2 else 'NOT met'}); CPU time (workers + client + scheduler against in-process): "
+          f"{100 * (c_dask / c_in - 1):+.1f}%")
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
