@@ -120,7 +120,7 @@ def main() -> None:
             s_m, _ = inputs(m)
             store = tmp / f"s{m}_{chunk}.zarr"
             t0 = time.perf_counter()
-            peak, _ = traced_peak(lambda: thelen.sweep(s_m, sc, chunk=chunk, store=store))
+            peak, _ = traced_peak(lambda s_m=s_m, chunk=chunk, store=store: thelen.sweep(s_m, sc, chunk=chunk, store=store))
             rows.append((m, chunk, peak, time.perf_counter() - t0))
         print("peak traced memory of a sweep to a Zarr store (tracemalloc):")
         for m, chunk, peak, wall in rows:

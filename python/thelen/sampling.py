@@ -39,8 +39,14 @@ from typing import Any, Mapping
 import numpy as np
 
 from .params import BaseParams
+from .errors import InputError, ParameterError
 
 __all__ = ["uniform", "normal", "latin_hypercube", "parse_spread", "SAMPLERS"]
+
+def _bad(field: str | None, message: str) -> InputError:
+    """A bad argument: an InputError (a ValueError) naming it."""
+    return InputError(message, field=field)
+
 
 _PERCENT = re.compile(r"^\s*(?:±|\+-|\+/-)?\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*%\s*$")
 _RANGE = re.compile(r"^\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*:\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*$")
@@ -68,35 +74,35 @@ def parse_spread(name: str, spec: Any) -> tuple[str, float, float]:
         elif r:
             kind, a, b = "absolute", float(r.group(1)), float(r.group(2))
         else:
-            raise ValueError(f"spread of {name}: expected {expected}, got {spec!r}")
+            raise _bad(name, f"spread of {name}: expected {expected}, got {spec!r}")
     elif isinstance(spec, (tuple, list)) and len(spec) == 2:
         try:
             a, b = (float(x) for x in spec)
         except (TypeError, ValueError):
-            raise ValueError(f"spread of {name}: expected {expected}, got {spec!r}") from None
+            raise _bad(name, f"spread of {name}: expected {expected}, got {spec!r}") from None
         kind = "absolute"
     elif isinstance(spec, (int, float, np.integer, np.floating)) and not isinstance(spec, bool):
         kind, a, b = "relative", float(spec), 0.0
     else:
-        raise ValueError(f"spread of {name}: expected {expected}, got {spec!r}")
+        raise _bad(name, f"spread of {name}: expected {expected}, got {spec!r}")
     if not (math.isfinite(a) and math.isfinite(b)):
-        raise ValueError(f"spread of {name}: must be finite, got {spec!r}")
+        raise _bad(name, f"spread of {name}: must be finite, got {spec!r}")
     if kind == "relative" and not a >= 0:
-        raise ValueError(f"spread of {name}: a relative spread must be >= 0, got {spec!r}")
+        raise _bad(name, f"spread of {name}: a relative spread must be >= 0, got {spec!r}")
     return kind, a, b
 
 
 def _base(base: Any) -> BaseParams:
     if not isinstance(base, BaseParams):
-        raise ValueError(f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {type(base).__name__}")
+        raise _bad("base", f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {type(base).__name__}")
     if base.shape != ():
-        raise ValueError(f"base: expected one muscle (scalar fields), got fields of shape {base.shape}")
+        raise _bad("base", f"base: expected one muscle (scalar fields), got fields of shape {base.shape}")
     return base
 
 
 def _n(n: Any) -> int:
     if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1):
-        raise ValueError(f"n: the number of sets must be an integer >= 1, got {n!r}")
+        raise _bad("n", f"n: the number of sets must be an integer >= 1, got {n!r}")
     return int(n)
 
 
@@ -105,12 +111,12 @@ def _generator(rng: Any) -> np.random.Generator:
         return np.random.default_rng(rng)
     if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool) and rng >= 0:
         return np.random.default_rng(int(rng))
-    raise ValueError(f"rng: expected an integer >= 0, a numpy.random.Generator or None, got {rng!r}")
+    raise _bad("rng", f"rng: expected an integer >= 0, a numpy.random.Generator or None, got {rng!r}")
 
 
 def _fields(base: BaseParams, spread: Any) -> list[str]:
     if not isinstance(spread, Mapping) or not spread:
-        raise ValueError(f"spread: expected a non-empty mapping of field names to spreads, got {spread!r}")
+        raise _bad("spread", f"spread: expected a non-empty mapping of field names to spreads, got {spread!r}")
     type(base)._unknown(spread)
     return [f for f in base.FIELDS if f in spread]
 
@@ -119,7 +125,7 @@ def _check_value(base: BaseParams, field: str, value: float, what: str) -> None:
     try:
         base.replace(**{field: value})
     except ValueError as exc:
-        raise ValueError(f"spread of {field}: {what} {value!r} is not a valid parameter: {exc}") from None
+        raise _bad(field, f"spread of {field}: {what} {value!r} is not a valid parameter: {exc}") from None
 
 
 def _bounds(base: BaseParams, spread: Mapping[str, Any], fields: list[str]) -> list[tuple[float, float]]:
@@ -129,7 +135,7 @@ def _bounds(base: BaseParams, spread: Mapping[str, Any], fields: list[str]) -> l
         v = float(getattr(base, f))
         lo, hi = (v - a * abs(v), v + a * abs(v)) if kind == "relative" else (a, b)
         if not lo <= hi:
-            raise ValueError(f"spread of {f}: low bound {lo!r} > high bound {hi!r}")
+            raise _bad(f, f"spread of {f}: low bound {lo!r} > high bound {hi!r}")
         _check_value(base, f, lo, "the low end")
         _check_value(base, f, hi, "the high end")
         out.append((lo, hi))
@@ -137,13 +143,15 @@ def _bounds(base: BaseParams, spread: Mapping[str, Any], fields: list[str]) -> l
 
 
 def _build(base: BaseParams, fields: list[str], columns: np.ndarray) -> BaseParams:
-    """The n sets; a forbidden one is a ValueError naming the field and the set."""
+    """The n sets; a forbidden one is a ParameterError naming the field, the set (``index``) and the value."""
     values = {f: columns[:, j] for j, f in enumerate(fields)}
     try:
         return base.replace(**values)
     except ValueError as exc:
         msg = str(exc).replace(" at index (", " in set (")
-        raise ValueError(f"the sampled parameter sets include an invalid one: {msg}") from None
+        raise ParameterError(f"the sampled parameter sets include an invalid one: {msg}", field=getattr(exc, "field", None),
+                             index=getattr(exc, "index", None), value=getattr(exc, "value", None),
+                             expected=getattr(exc, "expected", None)) from None
 
 
 def uniform(base: Any, spread: Mapping[str, Any], n: int, rng: Any = None) -> BaseParams:
@@ -195,7 +203,7 @@ def normal(base: Any, spread: Mapping[str, Any], n: int, rng: Any = None) -> Bas
         v = float(getattr(base, f))
         mean[j], sd[j] = (v, a * abs(v)) if kind == "relative" else (a, b)
         if not sd[j] >= 0:
-            raise ValueError(f"spread of {f}: the standard deviation must be >= 0, got {sd[j]!r}")
+            raise _bad(f, f"spread of {f}: the standard deviation must be >= 0, got {sd[j]!r}")
         _check_value(base, f, float(mean[j]), "the mean")
     z = _generator(rng).standard_normal((n, len(fields)))
     return _build(base, fields, mean + z * sd)

@@ -26,7 +26,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["first_order_index", "summarize", "plot_summary"]
+
+def _bad(field: str | None, message: str) -> InputError:
+    """A bad argument: an InputError (a ValueError) naming it."""
+    return InputError(message, field=field)
+
 
 
 def first_order_index(x: Any, y: Any, bins: int | None = None) -> float:
@@ -89,7 +96,7 @@ def plot_summary(ds, path: Any, format: str | None = None) -> None:
     names: Sequence[str] = _summaries(ds)
     varied = list(ds.attrs.get("varied", []))
     if not names or not varied:
-        raise ValueError("the sweep has no summaries or no varied parameters to plot")
+        raise _bad("ds", "the sweep has no summaries or no varied parameters to plot")
     ok = np.asarray(ds["success"].values, dtype=bool)
     fig, axes = plt.subplots(len(names), len(varied), figsize=(3.2 * len(varied), 2.6 * len(names)), squeeze=False)
     for i, name in enumerate(names):

@@ -76,11 +76,16 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ._broadcast import as_float, check_result_size, check_threads
-from .errors import SweepError, ThelenError
+from .errors import InputError, SweepError, ThelenError
 from .params import BaseParams, MuscleParams
 from .signal import Signal, as_signal
 
 __all__ = ["sweep", "Scenario", "REDUCTIONS", "DEFAULT_REDUCE", "STATS", "open_store"]
+
+def _bad(field: str | None, message: str) -> InputError:
+    """A bad argument: an InputError (a ValueError) naming it."""
+    return InputError(message, field=field)
+
 
 #: The dtype of the status text in a store (NumPy 2's variable-width strings; object arrays before).
 _TEXT = np.dtypes.StringDType() if hasattr(getattr(np, "dtypes", None), "StringDType") else object
@@ -175,26 +180,26 @@ class Scenario:
         self.initial_activation = None if initial_activation is None else self._initial("initial_activation", initial_activation)
         self.initial_fiber_length = None if initial_fiber_length is None else self._initial("initial_fiber_length", initial_fiber_length)
         if not (isinstance(rtol, (int, float)) and not isinstance(rtol, bool) and 1e-13 <= rtol <= 0.1):
-            raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
+            raise _bad("rtol", f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
         if atol is not None and not (isinstance(atol, (int, float)) and not isinstance(atol, bool) and math.isfinite(atol) and 0 < atol <= 0.1):
-            raise ValueError(f"atol must be a number in (0, 0.1] or None, got {atol!r}")
+            raise _bad("atol", f"atol must be a number in (0, 0.1] or None, got {atol!r}")
         if h_max is not None and not (isinstance(h_max, (int, float)) and not isinstance(h_max, bool) and h_max > 0):
-            raise ValueError(f"h_max must be a number > 0 (s) or None, got {h_max!r}")
+            raise _bad("h_max", f"h_max must be a number > 0 (s) or None, got {h_max!r}")
         if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and 1 <= max_steps <= 2**63 - 1):
-            raise ValueError(f"max_steps must be an integer in [1, 2**63 - 1], got {max_steps!r}")
+            raise _bad("max_steps", f"max_steps must be an integer in [1, 2**63 - 1], got {max_steps!r}")
         self.rtol, self.atol, self.h_max, self.max_steps = float(rtol), atol, h_max, int(max_steps)
 
     @staticmethod
     def _initial(name: str, x: Any) -> np.ndarray:
         arr = as_float(name, x)
         if arr.ndim > 1:
-            raise ValueError(f"{name}: expected a scalar or one value per set (N,), got shape {arr.shape}")
+            raise _bad(name, f"{name}: expected a scalar or one value per set (N,), got shape {arr.shape}")
         bad = ~np.isfinite(arr)
         if name == "initial_fiber_length":
             bad |= ~(arr > 0)
         if bad.any():
             i = int(np.argmax(bad.reshape(-1)))
-            raise ValueError(f"{name} must be finite{' and > 0 m' if name == 'initial_fiber_length' else ''}, got "
+            raise _bad(name, f"{name} must be finite{' and > 0 m' if name == 'initial_fiber_length' else ''}, got "
                              f"{arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""))
         return arr
 
@@ -208,11 +213,11 @@ class Scenario:
         for name in ("initial_activation", "initial_fiber_length"):
             v = getattr(self, name)
             if v is not None and v.ndim == 1 and v.size not in (1, n):
-                raise ValueError(f"scenario.{name}: {v.size} values for {n} parameter sets")
+                raise _bad(f"scenario.{name}", f"scenario.{name}: {v.size} values for {n} parameter sets")
         a = self.initial_activation
         if a is not None and formulation == "opensim2" and ((a < 0) | (a > 1)).any():
             i = int(np.argmax(((a < 0) | (a > 1)).reshape(-1)))
-            raise ValueError(f"scenario.initial_activation must be in [0, 1] for opensim2, got {a.reshape(-1)[i]!r}")
+            raise _bad("scenario.initial_activation", f"scenario.initial_activation must be in [0, 1] for opensim2, got {a.reshape(-1)[i]!r}")
 
     def part(self, a: int, b: int) -> dict[str, Any]:
         """simulate()'s arguments for the sets a..b-1."""
@@ -258,7 +263,7 @@ def _run_chunk(params: BaseParams, part: dict[str, Any], sim_outputs: Sequence[s
     t = part["t"]
     try:
         result = simulate(params, **part, threads=threads, on_failure="return", outputs=sim_outputs)
-        results = [(np.arange(n), result)]
+        results: list[tuple[np.ndarray, Any]] = [(np.arange(n), result)]
         from ._broadcast import _COLUMNS
 
         _COLUMNS.pop((id(params), params.shape), None)  # the chunk's columns are not needed again: memory per chunk
@@ -293,7 +298,7 @@ def _run_chunk(params: BaseParams, part: dict[str, Any], sim_outputs: Sequence[s
             else:
                 v = np.asarray(fn(r), dtype=np.float64)
                 if v.shape != (idx.size,):
-                    raise ValueError(f"reduce[{name!r}]: returned shape {v.shape} for {idx.size} sets, expected ({idx.size},)")
+                    raise _bad("reduce", f"reduce[{name!r}]: returned shape {v.shape} for {idx.size} sets, expected ({idx.size},)")
             out[name][idx] = v
         for k in outputs:
             out[k][idx] = getattr(r, k)
@@ -319,22 +324,22 @@ def _one_set(part: dict[str, Any], i: int, n: int) -> dict[str, Any]:
 def _as_sets(params: Any, base: BaseParams | None) -> BaseParams:
     if isinstance(params, BaseParams):
         if base is not None:
-            raise ValueError("base: only for a table of parameters (a dict or DataFrame), not with a MuscleParams")
+            raise _bad("base", "base: only for a table of parameters (a dict or DataFrame), not with a MuscleParams")
         p = params
     else:
         if base is None:
             base = MuscleParams()
         if not isinstance(base, BaseParams) or base.shape != ():
-            raise ValueError(f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {base!r}")
+            raise _bad("base", f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {base!r}")
         if hasattr(params, "to_dict") and hasattr(params, "columns"):  # a pandas DataFrame
             params = {str(c): np.asarray(params[c].to_numpy(), dtype=np.float64) for c in params.columns}
         if not isinstance(params, Mapping):
-            raise ValueError(f"params: expected a MuscleParams / MuscleParams4 of N sets, a dict of arrays or a DataFrame, "
+            raise _bad("params", f"params: expected a MuscleParams / MuscleParams4 of N sets, a dict of arrays or a DataFrame, "
                              f"got {type(params).__name__}")
         type(base)._unknown(params)
         p = base.replace(**dict(params))
     if len(p.shape) != 1 or p.shape[0] < 1:
-        raise ValueError(f"params: expected N >= 1 parameter sets (fields of shape (N,)), got shape {p.shape}")
+        raise _bad("params", f"params: expected N >= 1 parameter sets (fields of shape (N,)), got shape {p.shape}")
     return p
 
 
@@ -352,16 +357,16 @@ def _reductions(reduce: Any, outputs: Sequence[str], fields: Sequence[str]) -> l
     seen: set[str] = set()
     for name, fn in items:
         if not isinstance(name, str) or not name.isidentifier():
-            raise ValueError(f"reduce: summary names must be identifiers, got {name!r}")
+            raise _bad("reduce", f"reduce: summary names must be identifiers, got {name!r}")
         if name in taken or name in seen:
-            raise ValueError(f"reduce: the name {name!r} is taken (by a parameter, an output, the status or the statistics, or twice)")
+            raise _bad("reduce", f"reduce: the name {name!r} is taken (by a parameter, an output, the status or the statistics, or twice)")
         seen.add(name)
         if isinstance(fn, str):
             if fn not in REDUCTIONS:
-                raise ValueError(f"reduce: unknown summary {fn!r}; the built-in ones are {', '.join(REDUCTIONS)}, "
+                raise _bad("reduce", f"reduce: unknown summary {fn!r}; the built-in ones are {', '.join(REDUCTIONS)}, "
                                  "or give a function: reduce={'name': fn}")
         elif not callable(fn):
-            raise ValueError(f"reduce[{name!r}]: expected a built-in summary's name or a function of the result, got {fn!r}")
+            raise _bad("reduce", f"reduce[{name!r}]: expected a built-in summary's name or a function of the result, got {fn!r}")
     return items
 
 
@@ -376,13 +381,13 @@ def _outputs(outputs: Any, formulation: str) -> tuple[str, ...]:
     allowed = SIM_OUTPUTS_OF[formulation]
     unknown = [k for k in outputs if k not in allowed]
     if unknown:
-        raise ValueError(f"outputs: {unknown} are not quantities of a {formulation} simulation; they are {', '.join(allowed)}")
+        raise _bad("outputs", f"outputs: {unknown} are not quantities of a {formulation} simulation; they are {', '.join(allowed)}")
     return tuple(dict.fromkeys(outputs))
 
 
 def _chunk_size(chunk: Any) -> int:
     if not (isinstance(chunk, (int, np.integer)) and not isinstance(chunk, bool) and 1 <= chunk <= 10**9):
-        raise ValueError(f"chunk: the number of sets per chunk must be an integer >= 1, got {chunk!r}")
+        raise _bad("chunk", f"chunk: the number of sets per chunk must be an integer >= 1, got {chunk!r}")
     return int(chunk)
 
 
@@ -459,10 +464,10 @@ def _in_memory(p, t, outputs, reductions, attrs, parts: list[tuple[int, dict[str
 # -- the store -------------------------------------------------------------------------------------------
 def _store_paths(store: Any) -> tuple[Path, Path]:
     if not isinstance(store, (str, os.PathLike)):
-        raise ValueError(f"store: expected the path of a Zarr store (a directory, e.g. 'sweep.zarr'), got {type(store).__name__}")
+        raise _bad("store", f"store: expected the path of a Zarr store (a directory, e.g. 'sweep.zarr'), got {type(store).__name__}")
     final = Path(store)
     if not final.name:
-        raise ValueError(f"store: expected the path of a Zarr store, got {store!r}")
+        raise _bad("store", f"store: expected the path of a Zarr store, got {store!r}")
     return final, final.with_name(final.name + ".partial")
 
 
@@ -499,7 +504,8 @@ def _create_store(path: Path, p, t, outputs, reductions, attrs, chunk: int, n_ch
     _need("zarr", "thelen.sweep with store=")
     da = _need("dask.array", "thelen.sweep with store=")
     n = p.shape[0]
-    data, encoding = {}, {}
+    data: dict[str, Any] = {}
+    encoding: dict[str, Any] = {}
     for name, (dims, dtype) in _variables(n, t, outputs, reductions).items():
         shape = (n,) if dims == ("sample",) else (n, t.size)
         chunks = (chunk,) if dims == ("sample",) else (chunk, t.size)
@@ -530,9 +536,9 @@ class _StoreWriter:
     def __init__(self, path: Path, variables) -> None:
         import zarr
 
-        self.group = zarr.open_group(str(path), mode="r+")
-        self.arrays = {name: self.group[name] for name in variables}
-        self.done = self.group["chunk_done"]
+        self.group: Any = zarr.open_group(str(path), mode="r+")
+        self.arrays: dict[str, Any] = {name: self.group[name] for name in variables}
+        self.done: Any = self.group["chunk_done"]
 
     def write(self, i: int, a: int, b: int, out: dict[str, np.ndarray]) -> None:
         for name, arr in self.arrays.items():
@@ -631,7 +637,7 @@ def sweep(
     """
     p = _as_sets(params, base)
     if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario: expected a thelen.Scenario, got {type(scenario).__name__}")
+        raise _bad("scenario", f"scenario: expected a thelen.Scenario, got {type(scenario).__name__}")
     n = p.shape[0]
     scenario.check(n, p.formulation)
     outputs_t = _outputs(outputs, p.formulation)
@@ -639,13 +645,13 @@ def sweep(
     chunk = _chunk_size(chunk)
     threads = check_threads(threads)
     if not isinstance(progress, (bool, np.bool_)):
-        raise ValueError(f"progress must be True or False, got {progress!r}")
+        raise _bad("progress", f"progress must be True or False, got {progress!r}")
     if client is not None and scheduler is not None:
-        raise ValueError("give client= or scheduler=, not both")
+        raise _bad("client", "give client= or scheduler=, not both")
     if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
-        raise ValueError(f"scheduler: expected a Dask scheduler address such as 'tcp://host:8786', got {scheduler!r}")
+        raise _bad("scheduler", f"scheduler: expected a Dask scheduler address such as 'tcp://host:8786', got {scheduler!r}")
     if client is not None and not (hasattr(client, "submit") and hasattr(client, "nthreads")):
-        raise ValueError(f"client: expected a dask.distributed.Client, got {type(client).__name__}")
+        raise _bad("client", f"client: expected a dask.distributed.Client, got {type(client).__name__}")
     _need("xarray", "thelen.sweep (its result is an xarray.Dataset)")
     if client is not None or scheduler is not None:
         _need("distributed", "thelen.sweep on a Dask cluster")
@@ -676,13 +682,13 @@ def sweep(
             done = {int(i) for i in np.flatnonzero(ds["chunk_done"].values)}
             ds.close()
         elif not final.parent.is_dir():
-            raise ValueError(f"store: the folder {final.parent} does not exist")
+            raise _bad("store", f"store: the folder {final.parent} does not exist")
     else:
         check_result_size(n * (len(reductions) + 7 + len(outputs_t) * t.size), f"sweep ({n} sets)")
     n_chunks = math.ceil(n / chunk)
     attrs = _attrs(p, scenario, reductions, digests)
     variables = _variables(n, t, outputs_t, reductions)
-    if store is not None and not partial.exists():
+    if partial is not None and not partial.exists():
         _create_store(partial, p, t, outputs_t, reductions, attrs, chunk, n_chunks)
     pending = [i for i in range(n_chunks) if i not in done]
     bounds = {i: (i * chunk, min(n, (i + 1) * chunk)) for i in range(n_chunks)}
@@ -698,7 +704,7 @@ def sweep(
             parts.append((i, out))
         bar.step()
 
-    def payload(i: int):
+    def payload(i: int) -> tuple[Any, ...]:
         a, b = bounds[i]
         return p[a:b], scenario.part(a, b), sim_outputs, outputs_t, reductions
 
@@ -706,7 +712,8 @@ def sweep(
     bar = _Progress(progress, n_chunks, len(done), n, f"thelen sweep ({engine}, {n} sets)")
     if engine == "in-process":
         for i in pending:
-            finish(i, _run_chunk(*payload(i), threads))
+            pi, part_i, so, ot, red = payload(i)
+            finish(i, _run_chunk(pi, part_i, so, ot, red, threads))
     else:
         own = None
         if scheduler is not None:
@@ -724,6 +731,7 @@ def sweep(
 
     if partial is None:
         return _in_memory(p, t, outputs_t, reductions, attrs, parts)
+    assert final is not None
     os.replace(partial, final)
     return open_store(final)
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import secrets
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -183,7 +183,9 @@ def run_command(model: str | None, muscle: str | None, vary: Sequence[str], samp
                               ("--excitation", excitation), ("--mtu-length", mtu_length), ("-o", output)) if not v]
     if missing:
         raise _fail(f"sweep needs {', '.join(missing)} (or --summary SWEEP.zarr)")
-    if samples is not None and samples < 1:
+    assert model is not None and muscle is not None and samples is not None and excitation is not None
+    assert mtu_length is not None and output is not None
+    if samples < 1:
         raise _fail(f"--samples must be >= 1, got {samples}")
     if chunk < 1:
         raise _fail(f"--chunk must be >= 1, got {chunk}")
