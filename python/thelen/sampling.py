@@ -62,7 +62,7 @@ def parse_spread(name: str, spec: Any) -> tuple[str, float, float]:
     >>> parse_spread("flen", "ten")
     Traceback (most recent call last):
     ...
-    ValueError: spread of flen: expected a fraction (0.1), a percentage ('±10%', '+-10%', '10%') or bounds ('low:high', (low, high)), got 'ten'
+    thelen.errors.InputError: spread of flen: expected a fraction (0.1), a percentage ('±10%', '+-10%', '10%') or bounds ('low:high', (low, high)), got 'ten'
     """
     expected = "a fraction (0.1), a percentage ('±10%', '+-10%', '10%') or bounds ('low:high', (low, high))"
     kind: str
