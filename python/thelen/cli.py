@@ -1,7 +1,7 @@
 """The ``thelen`` command line (also ``python -m thelen``): a thin layer over the library.
 
 Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``,
-``compare``, ``mtu-lengths``; ``thelen COMMAND --help`` explains each. ``simulate`` is
+``compare``, ``mtu-lengths``, ``sweep``; ``thelen COMMAND --help`` explains each. ``simulate`` is
 :func:`thelen.io.load_trial` then :meth:`Trial.simulate` then
 :func:`thelen.io.results.write_result`. Every problem with the input ends
 the run with one line ``thelen: error: ...`` on stderr and exit status 1 (2
@@ -129,6 +129,9 @@ Start here:
       --mtu-length MuscleAnalysis_Length.sto -o out.sto --plot out.png
   thelen mtu-lengths MODEL.osim ik.mot -o lengths.sto --speed-output speeds.sto
   thelen compare out.sto opensim_states.sto --plot compare.png
+  thelen sweep MODEL.osim --muscle NAME --vary optimal_fiber_length=±10% \\
+      --samples 1000 --excitation 0.5 --mtu-length 0.3 --t1 1 -o sweep.zarr
+  thelen sweep --summary sweep.zarr --plot summary.png
 
 Run 'thelen COMMAND --help' for the details and more examples of a command.
 Units are SI throughout: s, m, N, rad.
