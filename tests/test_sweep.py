@@ -6,6 +6,7 @@ command line."""
 from __future__ import annotations
 
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -47,9 +48,13 @@ def reference(sets, scenario):
 def counting(calls, stop_at=None):
     """A user summary (n_fev as a float) that counts the chunks it reduces and can interrupt at the stop_at-th."""
 
+    lock = threading.Lock()  # chunks may run side by side
+
     def fn(r):
-        calls.append(len(r.status))
-        if stop_at is not None and len(calls) == stop_at:
+        with lock:
+            calls.append(len(r.status))
+            k = len(calls)
+        if stop_at is not None and k == stop_at:
             raise KeyboardInterrupt
         return r.stats["n_fev"].astype(float)
 
@@ -205,20 +210,37 @@ def test_store_interrupted_and_resumed(sets, scenario, tmp_path):
     partial = tmp_path / "sweep.zarr.partial"
     first: list = []
     with pytest.raises(KeyboardInterrupt):
-        thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=4, store=store, reduce={"n": counting(first, stop_at=3)})
+        thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=4, store=store, reduce={"n": counting(first, stop_at=3)},
+                     threads=1)  # one chunk at a time: the 3rd is the one interrupted
     assert len(first) == 3 and not store.exists() and partial.is_dir()  # 2 chunks written, the 3rd interrupted
     part = open_store(partial)
     assert part.chunk_done.values.tolist() == [True, True, False, False, False, False]
     second: list = []
     # a different chunk size is ignored on resume: the store's is kept
     ds = thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=9, store=store, reduce={"n": counting(second)})
-    assert second == [4, 4, 4, 3]  # the 4 chunks not done, each once
+    assert sorted(second) == [3, 4, 4, 4]  # the 4 chunks not done, each once
     assert store.is_dir() and not partial.exists()
     full = thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=N, reduce={"n": counting([])})
     xr.testing.assert_identical(ds.load(), full)
     third: list = []
     again = thelen.sweep(sets, scenario, outputs=["tendon_force"], chunk=4, store=store, reduce={"n": counting(third)})
     assert third == [] and again.identical(ds)  # a complete store of this sweep: returned, nothing computed
+
+
+def test_store_interrupted_with_chunks_running_side_by_side(sets, scenario, tmp_path):
+    """Two chunks at a time: the chunks that ended before or beside the interrupted one are written; the resumed
+    sweep computes exactly the others."""
+    store = tmp_path / "sweep.zarr"
+    first: list = []
+    with pytest.raises(KeyboardInterrupt):
+        thelen.sweep(sets, scenario, chunk=2, store=store, reduce={"n": counting(first, stop_at=4)}, threads=2)
+    flags = open_store(tmp_path / "sweep.zarr.partial").chunk_done.values
+    sizes = np.array([2] * 11 + [1])  # 23 sets in chunks of 2
+    assert int(flags.sum()) == len(first) - 1  # every chunk that ended well is written, and only those
+    second: list = []
+    ds = thelen.sweep(sets, scenario, chunk=2, store=store, reduce={"n": counting(second)}, threads=2)
+    assert int(flags.sum()) + len(second) == 12 and int(sizes[flags].sum()) + sum(second) == N  # each chunk once
+    xr.testing.assert_identical(ds.load(), thelen.sweep(sets, scenario, chunk=N, reduce={"n": counting([])}))
 
 
 def test_store_of_another_sweep_is_refused(sets, scenario, tmp_path):

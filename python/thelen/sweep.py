@@ -17,9 +17,10 @@ and the number of workers.
 
 Engines
 -------
-* ``client=None`` (default): in this process, chunk after chunk, each over
-  all cores (``threads=``). Needs xarray for the Dataset (and zarr and dask
-  for ``store=``): ``pip install 'thelen[sweep]'``.
+* ``client=None`` (default): in this process, on all cores: ``threads``
+  chunks at a time (default: one per core), each on one thread, the next
+  chunk starting as soon as one ends. Needs xarray for the Dataset (and zarr
+  and dask for ``store=``): ``pip install 'thelen[sweep]'``.
 * ``client=`` a ``dask.distributed.Client``, or ``scheduler="tcp://host:port"``
   (a client is opened and closed here): chunks are sent to the workers, each
   run there on one thread (a worker with k threads runs k chunks at a
@@ -615,7 +616,8 @@ def sweep(
     scheduler : str, optional
         A Dask scheduler's address (``"tcp://host:8786"``) instead of ``client``.
     threads : int, optional
-        Threads of the in-process engine (default: all cores).
+        In-process: how many chunks run at a time, each on one thread
+        (default: all cores).
     progress : bool
         Show a progress line on stderr.
 
@@ -711,9 +713,7 @@ def sweep(
     engine = "in-process" if client is None and scheduler is None else "dask"
     bar = _Progress(progress, n_chunks, len(done), n, f"thelen sweep ({engine}, {n} sets)")
     if engine == "in-process":
-        for i in pending:
-            pi, part_i, so, ot, red = payload(i)
-            finish(i, _run_chunk(pi, part_i, so, ot, red, threads))
+        _in_process(pending, payload, finish, threads if threads is not None else (os.cpu_count() or 1))
     else:
         own = None
         if scheduler is not None:
@@ -734,6 +734,49 @@ def sweep(
     assert final is not None
     os.replace(partial, final)
     return open_store(final)
+
+
+def _in_process(pending: list[int], payload: Callable, finish: Callable, workers: int) -> None:
+    """Run the chunks in this process, ``workers`` at a time, each on one thread (as a Dask worker thread runs
+    one): a pool that takes the next chunk as soon as one ends keeps every core busy on a machine shared with
+    other work, where one batch split evenly over the threads waits for its slowest thread. Results are
+    written (``finish``) here, in the calling thread, as they come."""
+    if workers == 1:
+        for i in pending:
+            pi, part_i, so, ot, red = payload(i)
+            finish(i, _run_chunk(pi, part_i, so, ot, red, 1))
+        return
+    from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+
+    todo = iter(pending)
+    running: dict[Future, int] = {}
+    pool = ThreadPoolExecutor(workers, thread_name_prefix="thelen-sweep")
+
+    def submit() -> None:
+        i = next(todo, None)
+        if i is not None:
+            pi, part_i, so, ot, red = payload(i)
+            running[pool.submit(_run_chunk, pi, part_i, so, ot, red, 1)] = i
+
+    try:
+        for _ in range(2 * workers):  # a chunk waiting behind each running one, no more: memory per chunk
+            submit()
+        while running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=running.__getitem__):
+                i = running.pop(fut)
+                out = fut.result()
+                submit()
+                finish(i, out)
+    except BaseException:
+        # an error or Ctrl-C: no new chunk starts, the running ones end (a chunk's time at most) and those
+        # that ended well are written, so that a resumed sweep computes none of them again
+        pool.shutdown(wait=True, cancel_futures=True)
+        for fut, i in sorted(running.items(), key=lambda x: x[1]):
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                finish(i, fut.result())
+        raise
+    pool.shutdown(wait=True)
 
 
 def _on_dask(client, pending: list[int], payload: Callable, finish: Callable) -> None:
