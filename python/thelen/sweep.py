@@ -608,7 +608,8 @@ def sweep(
     client : dask.distributed.Client, optional
         Run the chunks on this Dask cluster; default: in this process.
     chunk : int
-        Sets per chunk (one lockstep batch each; memory per chunk is about
+        Sets per chunk (one lockstep batch each; up to two chunks per core or
+        Dask worker thread are in flight; memory per chunk is about
         chunk x output times x 3 x 8 bytes, plus the kept trajectories).
     store : path, optional
         A Zarr store to write chunk by chunk (resumable); the result is
