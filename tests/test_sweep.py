@@ -97,6 +97,15 @@ def test_dict_of_arrays_and_opensim4(scenario):
     assert ds.attrs["formulation"] == "opensim4" and bool(ds.success.all())
 
 
+def test_a_dataframe_of_parameters(sets, scenario, reference):
+    pd = pytest.importorskip("pandas", reason="pandas (the pandas extra) is not installed")
+    table = pd.DataFrame({k: np.asarray(getattr(sets, k)) for k in ("max_isometric_force", "optimal_fiber_length",
+                                                                     "tendon_slack_length")})
+    base = SOLEUS  # the fields the table does not give
+    ds = thelen.sweep(table, scenario, outputs=["tendon_force"], chunk=9, base=base)
+    xr.testing.assert_identical(ds, reference)
+
+
 def test_per_set_signals_and_initial_state(sets):
     exc = thelen.Signal.steps([0.0, 0.1, 0.3], np.linspace(0.1, 1.0, N)[:, None] * np.array([1.0, 1.0, 0.5]))
     sc = thelen.Scenario(T, exc, MTU, initial_activation=np.full(N, 0.1), rtol=1e-7)
