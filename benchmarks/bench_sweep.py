@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 
 import thelen  # noqa: E402
 from thelen import sampling  # noqa: E402
-from thelen.cli import DEMO_EXCITATION_NODES, DEMO_MTU, DEMO_PARAMS  # noqa: E402
+from thelen.demo import DEMO_EXCITATION_NODES, DEMO_MTU, DEMO_PARAMS  # noqa: E402
 
 
 def inputs(n: int):

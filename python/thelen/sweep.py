@@ -77,7 +77,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ._broadcast import as_float, check_result_size, check_threads
-from .errors import InputError, SweepError, ThelenError
+from .errors import InputError, MissingExtraError, SweepError, ThelenError
 from .params import BaseParams, MuscleParams
 from .signal import Signal, as_signal
 
@@ -149,7 +149,7 @@ def _need(module: str, what: str):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise ImportError(f"{what} needs {module.split('.')[0]}: pip install 'thelen[sweep]'") from None
+        raise MissingExtraError(f"{what} needs {module.split('.')[0]}: pip install 'thelen[sweep]'") from None
 
 
 # -- the scenario -------------------------------------------------------------------------------------------

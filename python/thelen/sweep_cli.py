@@ -34,7 +34,7 @@ SAMPLER_NAMES = {"lhs": "latin_hypercube", "latin_hypercube": "latin_hypercube",
 
 
 def _fail(message: str):
-    from .cli import CliError
+    from ._click import CliError
 
     return CliError(message)
 
@@ -120,7 +120,7 @@ def _times(t0: float | None, t1: float | None, dt: float | None, signals: Sequen
 def _summary(path: str, plot: str | None, quiet: bool) -> None:
     import click
 
-    from .cli import _table  # noqa: PLC0415  (the table format of the other commands)
+    from ._text import table as _table  # the table format of the other commands
     from .sensitivity import plot_summary, summarize
     from .sweep import open_store
 
