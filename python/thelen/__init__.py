@@ -8,7 +8,7 @@ J Biomech Eng 125:70-77.
 
 from __future__ import annotations
 
-from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, ThelenError, UnknownMuscleError
+from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, SweepError, ThelenError, UnknownMuscleError
 from .params import DEFAULTS, DEFAULTS_OPENSIM4, FIELDS, FIELDS_OPENSIM4, FORMULATIONS, BaseParams, MuscleParams, MuscleParams4, params_class
 from .signal import Signal
 from . import curves, io, reference
@@ -18,6 +18,8 @@ from .simulation import SIM_OUTPUTS, SIM_OUTPUTS_OPENSIM4, SimulationResult, equ
 from .compare import Comparison, compare
 from .muscles import Muscles
 from .fit import FitResult, fit  # imports jax only when called (the jax extra)
+from . import sampling
+from .sweep import Scenario, sweep  # the function thelen.sweep (the module: import thelen.sweep's names with from)
 
 __all__ = [
     "MuscleParams",
@@ -45,6 +47,9 @@ __all__ = [
     "Muscles",
     "fit",
     "FitResult",
+    "sweep",
+    "Scenario",
+    "sampling",
     "curves",
     "io",
     "reference",
@@ -55,6 +60,7 @@ __all__ = [
     "SimulationError",
     "FileFormatError",
     "UnknownMuscleError",
+    "SweepError",
 ]
 
 #: The version, written once: the crates' (Cargo.toml [workspace.package]), which maturin also gives the wheel.

@@ -1,7 +1,7 @@
 """The ``thelen`` command line (also ``python -m thelen``): a thin layer over the library.
 
 Commands: ``demo``, ``info``, ``curves``, ``equilibrium``, ``simulate``,
-``compare``, ``mtu-lengths``; ``thelen COMMAND --help`` explains each. ``simulate`` is
+``compare``, ``mtu-lengths``, ``sweep``; ``thelen COMMAND --help`` explains each. ``simulate`` is
 :func:`thelen.io.load_trial` then :meth:`Trial.simulate` then
 :func:`thelen.io.results.write_result`. Every problem with the input ends
 the run with one line ``thelen: error: ...`` on stderr and exit status 1 (2
@@ -129,6 +129,9 @@ Start here:
       --mtu-length MuscleAnalysis_Length.sto -o out.sto --plot out.png
   thelen mtu-lengths MODEL.osim ik.mot -o lengths.sto --speed-output speeds.sto
   thelen compare out.sto opensim_states.sto --plot compare.png
+  thelen sweep MODEL.osim --muscle NAME --vary optimal_fiber_length=±10% \\
+      --samples 1000 --excitation 0.5 --mtu-length 0.3 --t1 1 -o sweep.zarr
+  thelen sweep --summary sweep.zarr --plot summary.png
 
 Run 'thelen COMMAND --help' for the details and more examples of a command.
 Units are SI throughout: s, m, N, rad.
@@ -673,7 +676,9 @@ def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output:
     click.echo("wrote " + " and ".join(str(p) for p in written))
 
 
-# -- fit (the jax extra; the command in thelen.fit_cli, the logic in thelen.fit) ----------------------------
+# -- sweep and fit: their commands in thelen.sweep_cli and thelen.fit_cli ----------------------------------------
 from .fit_cli import fit_command  # noqa: E402
+from .sweep_cli import sweep_command  # noqa: E402
 
+main.add_command(sweep_command, "sweep")
 main.add_command(fit_command, "fit")
