@@ -26,8 +26,9 @@ Decisions:
   success.
 * Status: ``"converged"`` (relative cost decrease or step below their
   tolerances, or no step decreasing the cost while the Gauss-Newton step
-  changes every free value by less than 1e-6 relative: the minimum at the
-  resolution of the simulation), ``"max_iterations"`` (the best point found, not a success),
+  changes every free value by less than 1e-6 relative, or by less than a
+  thousandth of its standard error: the minimum at the resolution of the
+  simulation, or of the data's noise), ``"max_iterations"`` (the best point found, not a success),
   ``"not_identifiable"``, or ``"simulation_failed"`` (at the start).
 * float64: the fit switches JAX's float64 on for its own duration
   (``jax.enable_x64``), since it takes and returns NumPy values.
@@ -292,7 +293,7 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
             lam *= 10
         # no decrease from a gradient-sized step at a tiny cost: at the minimum to roundoff
         if not improved:
-            status = "converged" if _stationary(A, g) else "max_iterations"
+            status = "converged" if _stationary(A, g, cost, r.size) else "max_iterations"
             break
         dx = np.max(np.abs(x_new - x))
         dc = (cost - cost_new) / max(cost, 1e-300)
@@ -312,12 +313,21 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
 STALL_STEP = 1e-6
 
 
-def _stationary(A, g):
+#: ... or by less than this fraction of its standard error (with noisy data the cost's floor is
+#: the noise's, and a step that small changes no estimate anyone could tell apart).
+STALL_SE = 1e-3
+
+
+def _stationary(A, g, cost, m):
     try:
         step = np.linalg.lstsq(A, -g, rcond=None)[0]
+        if np.max(np.abs(step)) <= STALL_STEP:
+            return True
+        n = A.shape[0]
+        se = np.sqrt(np.abs(np.diag(np.linalg.pinv(A))) * 2.0 * cost / max(m - n, 1))
     except np.linalg.LinAlgError:
         return False
-    return bool(np.max(np.abs(step)) <= STALL_STEP)
+    return bool(np.all(np.abs(step) <= STALL_SE * se))
 
 
 def _result(params, free, theta0, x, r, J, history, status, n_sim, meas, w, names, message, a_given, l_given):
