@@ -124,13 +124,15 @@ def part3(args):
     exc = thelen.Signal.steps(tk, np.concatenate([uk[:, :1], uk], axis=1))
     lin = thelen.Signal.linear(tk, lk)
 
-    def simulated():
-        thelen.simulate(p, tk, exc, lin, initial_activation=0.05, rtol=1e-6, outputs=["tendon_force"])
+    def simulated(threads=None):
+        thelen.simulate(p, tk, exc, lin, initial_activation=0.05, rtol=1e-6, outputs=["tendon_force"], threads=threads)
 
     ts = best(stepped, max(1, args.repeat // 2))
     tb = best(simulated, max(1, args.repeat // 2))
+    t1 = best(lambda: simulated(1), max(1, args.repeat // 2))
     print(f"{n} gait2392 muscles, 1 s at 1 ms, rtol 1e-6: stepped {ts * 1e3:.1f} ms ({ts / steps * 1e6:.1f} us per step, "
-          f"{ts / steps / n * 1e6:.2f} us per muscle-step), simulate of the same inputs {tb * 1e3:.1f} ms: ratio {ts / tb:.2f}")
+          f"{ts / steps / n * 1e6:.2f} us per muscle-step, on the calling thread); simulate of the same inputs (the lockstep "
+          f"batch) {t1 * 1e3:.1f} ms on 1 thread (ratio {ts / t1:.2f}), {tb * 1e3:.1f} ms on all cores (ratio {ts / tb:.2f})")
 
 
 def main() -> None:

@@ -72,8 +72,13 @@ class Muscles:
         for ``reset()``.
     time : float
         The initial time, s.
-    rtol, atol, h_max, max_steps, events, threads
+    rtol, atol, h_max, max_steps, events
         As in ``thelen.simulate`` (applied inside each step).
+    threads : int, optional
+        Worker threads. Default: a set of up to 256 muscles is stepped on
+        the calling thread (a step of them is too short to share: 92
+        muscles at 1 ms measured 67 ms per simulated second alone, 91 ms on
+        two cores), a larger one on all cores.
     outputs : sequence of str
         The quantities ``step`` returns, in this order (names of
         ``SIM_OUTPUTS`` / ``SIM_OUTPUTS_OPENSIM4``); default

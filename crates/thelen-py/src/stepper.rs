@@ -88,6 +88,9 @@ fn step_error(py: Python<'_>, (i, e): StepError) -> PyErr {
     }
 }
 
+/// The most muscles a step runs on the calling thread alone when no thread count was given.
+const SERIAL_STEP: usize = 256;
+
 fn writeable(a: &Bound<'_, numpy::PyArrayDyn<f64>>) -> bool {
     // SAFETY: reads the flags of a live array object.
     unsafe { (*a.as_array_ptr()).fields.flags & numpy::npyffi::flags::NPY_ARRAY_WRITEABLE != 0 }
@@ -208,9 +211,11 @@ impl Stepper {
         let flat = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
         let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
         let serial = batch::simulate_is_serial(n);
-        let result = if serial && threads.is_none_or(|k| k >= 1) && n <= 8 {
-            // a few muscles: microseconds of work, done here without releasing the interpreter
-            each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, &batch::NEVER))
+        let result = if threads == Some(1) || (threads.is_none() && n <= SERIAL_STEP) {
+            // one thread asked for, or too few muscles for a step to be worth sharing (handing
+            // it to a pool and back costs more than it saves: 92 muscles at 1 ms, 67 vs 91 ms
+            // for 1 s): done here, on this thread
+            each!(inner, m, M => { m.serial = true; m.step(dt, u, l, v, outputs, &mut rows, &batch::NEVER) })
         } else {
             run(py, threads, (false, serial), |c| each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, c)))?
         };

@@ -292,12 +292,13 @@ pub fn simulate_some<M: Formulation>(
     out: &mut [&mut [f64]],
     cancel: &Cancel,
 ) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
-    simulate_some_from(jobs, t_out, 0, wanted, out, cancel)
+    simulate_some_from(jobs, t_out, 0, wanted, out, cancel, false)
 }
 
 /// [`simulate_some`] that computes and writes the outputs from output time
 /// `first` on only (those before are left as they are): a continuation
-/// (`stepper`) that knows the states at its start already.
+/// (`stepper`) that knows the states at its start already. `serial`: all on
+/// the calling thread, whatever the pool (a caller that asked for one thread).
 pub fn simulate_some_from<M: Formulation>(
     jobs: &[Job<M>],
     t_out: &[f64],
@@ -305,6 +306,7 @@ pub fn simulate_some_from<M: Formulation>(
     wanted: &[usize],
     out: &mut [&mut [f64]],
     cancel: &Cancel,
+    serial: bool,
 ) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
     let nt = t_out.len();
     let nq = M::OUTPUTS.len();
@@ -398,7 +400,7 @@ pub fn simulate_some_from<M: Formulation>(
     let threads = rayon::current_num_threads().max(1);
     // a few chunks per thread (load balance), each large enough to keep the lanes full
     let chunk = n.div_ceil(4 * threads).max(SERIAL_MUSCLES);
-    if n <= chunk {
+    if n <= chunk || serial {
         // one chunk: run it here, without waking the thread pool
         return run_chunk(0, n);
     }

@@ -43,13 +43,15 @@ pub struct Muscles<M: Formulation> {
     time: f64,
     /// The failure that stopped the stepping, until the state is set again.
     failed: Option<(Option<usize>, ThelenError)>,
+    /// Step on the calling thread alone (no thread pool).
+    pub serial: bool,
 }
 
 impl<M: Formulation> Muscles<M> {
     /// Muscles at `time` in the states `state`, integrated with `options` (one per muscle).
     pub fn new(muscles: Vec<M>, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64) -> Result<Self, StepError> {
         assert!(options.len() == muscles.len() && state.len() == muscles.len());
-        let mut s = Muscles { h_next: vec![0.0; muscles.len()], muscles, options, state: Vec::new(), time: 0.0, failed: None };
+        let mut s = Muscles { h_next: vec![0.0; muscles.len()], muscles, options, state: Vec::new(), time: 0.0, failed: None, serial: false };
         s.set_state(state, time)?;
         Ok(s)
     }
@@ -184,7 +186,7 @@ impl<M: Formulation> Muscles<M> {
         let all: Vec<usize> = [0, 1].iter().chain(wanted.iter()).copied().collect();
         let mut bufs: Vec<Vec<f64>> = all.iter().map(|_| vec![0.0; 2 * n]).collect();
         let mut views: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
-        let results = batch::simulate_some_from(&jobs, &times, 1, &all, &mut views, cancel);
+        let results = batch::simulate_some_from(&jobs, &times, 1, &all, &mut views, cancel, self.serial);
         if let Some((i, (_, Err(e)))) = results.iter().enumerate().find(|(_, r)| r.1.is_err()) {
             if *e != ThelenError::Interrupted {
                 self.failed = Some((Some(i), e.clone()));
