@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._broadcast import as_params, check_threads, column, param_columns
-from .simulation import SIM_OUTPUTS_OF, equilibrium_fiber_length
+from .simulation import SIM_OUTPUTS_OF, check_options, equilibrium_fiber_length
 
 __all__ = ["Muscles"]
 
@@ -120,16 +120,7 @@ class Muscles:
         n = 1 if self._single else params.shape[0]
         if names is not None and len(names) != n:
             raise ValueError(f"names: {len(names)} names for {n} muscles")
-        if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
-            raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
-        atol = rtol / 100 if atol is None else atol
-        if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= 0.1):
-            raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
-        h_max_f = math.inf if h_max is None else float(h_max)
-        if not h_max_f > 0:
-            raise ValueError(f"h_max must be > 0 (s) or None, got {h_max!r}")
-        if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and max_steps >= 1):
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+        rtol, atol, h_max_f, max_steps, events = check_options(rtol, atol, h_max, max_steps, events)
         if isinstance(outputs, str):
             outputs = (outputs,)
         known = SIM_OUTPUTS_OF[params.formulation]

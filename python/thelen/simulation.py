@@ -306,6 +306,26 @@ def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo:
     return arg
 
 
+def check_options(rtol: Any, atol: Any, h_max: Any, max_steps: Any, events: Any) -> tuple[float, float, float, int, bool]:
+    """The integrator's options of ``simulate`` (and ``Muscles``), checked:
+    (rtol, atol (default rtol / 100), h_max (inf for None), max_steps, events)."""
+    if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
+        raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
+    atol = rtol / 100 if atol is None else atol
+    if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= 0.1):
+        raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
+    if h_max is not None and not (isinstance(h_max, (int, float, np.integer, np.floating)) and not isinstance(h_max, bool)):
+        raise ValueError(f"h_max must be a number > 0 (s) or None, got {shown_value(h_max)} ({type(h_max).__name__})")
+    h_max = math.inf if h_max is None else float(h_max)
+    if not h_max > 0:
+        raise ValueError(f"h_max must be > 0, got {h_max!r}")
+    if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and 1 <= max_steps <= _MAX_STEPS):
+        raise ValueError(f"max_steps must be an integer in [1, 2**63 - 1], got {shown_value(max_steps)}")
+    if not isinstance(events, (bool, np.bool_)):
+        raise ValueError(f"events must be True or False, got {shown_value(events)} ({type(events).__name__})")
+    return float(rtol), float(atol), h_max, int(max_steps), bool(events)
+
+
 def simulate(
     params: Any,
     t: Any = None,
@@ -411,20 +431,7 @@ def simulate(
     single = not params.shape and rows_of(exc) is None and rows_of(mtu) is None
     if names is not None and len(names) != n:
         raise ValueError(f"names: {len(names)} names for {n} muscles")
-    if not (isinstance(rtol, (int, float)) and 1e-13 <= rtol <= 0.1):
-        raise ValueError(f"rtol must be a number in [1e-13, 0.1], got {rtol!r}")
-    atol = rtol / 100 if atol is None else atol
-    if not (isinstance(atol, (int, float)) and math.isfinite(atol) and 0 < atol <= 0.1):
-        raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
-    if h_max is not None and not (isinstance(h_max, (int, float, np.integer, np.floating)) and not isinstance(h_max, bool)):
-        raise ValueError(f"h_max must be a number > 0 (s) or None, got {shown_value(h_max)} ({type(h_max).__name__})")
-    h_max = math.inf if h_max is None else float(h_max)
-    if not h_max > 0:
-        raise ValueError(f"h_max must be > 0, got {h_max!r}")
-    if not (isinstance(max_steps, (int, np.integer)) and not isinstance(max_steps, bool) and 1 <= max_steps <= _MAX_STEPS):
-        raise ValueError(f"max_steps must be an integer in [1, 2**63 - 1], got {shown_value(max_steps)}")
-    if not isinstance(events, (bool, np.bool_)):
-        raise ValueError(f"events must be True or False, got {shown_value(events)} ({type(events).__name__})")
+    rtol, atol, h_max, max_steps, events = check_options(rtol, atol, h_max, max_steps, events)
     if on_failure not in ("raise", "return"):
         raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
     exc_arg = _signal_arg(exc, "excitation", t, n, u_lo, u_hi)
