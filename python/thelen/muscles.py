@@ -143,15 +143,7 @@ class Muscles:
         self._time0 = float(time)
         a = self._column("activation", activation, n)
         lm = self._initial_fiber_length(a, fiber_length, mtu_length, n)
-        shape = (n,) if not self._single else ()
-        o = self._options
-        self._core = _core.Stepper(
-            params.formulation, param_columns(params, shape), n, a, lm, float(time), o["rtol"], o["atol"],
-            column(np.asarray(o["atol"] * params._values["optimal_fiber_length"]), shape), o["h_max"], o["max_steps"],
-            o["events"], [known.index(k) for k in self.outputs], o["threads"],
-        )
-        # the lean path: the instance's step is the core's own (the method below documents it)
-        self.step = self._core.step  # type: ignore[method-assign]
+        self._start(a, lm, float(time))
 
     # -- stepping ------------------------------------------------------------------
     def step(self, dt: float, excitation: Any, mtu_length: Any, mtu_speed: Any = 0.0,
@@ -240,15 +232,21 @@ class Muscles:
     def __setstate__(self, d: dict) -> None:
         a, lm, t, h = d.pop("_state")
         self.__dict__.update(d)
-        params, n, shape = self.params, len(self), (() if self._single else self.params.shape)
+        self._start(a, lm, float(t))
+        self._core.set_h_next(h)
+
+    def _start(self, activation: np.ndarray, fiber_length: np.ndarray, time: float) -> None:
+        """The core's stepper for these states at ``time``, and the instance's ``step`` bound to it."""
+        params, n = self.params, len(self)
+        shape = () if self._single else params.shape
         o = self._options
         known = SIM_OUTPUTS_OF[params.formulation]
         self._core = _core.Stepper(
-            params.formulation, param_columns(params, shape), n, a, lm, float(t), o["rtol"], o["atol"],
+            params.formulation, param_columns(params, shape), n, activation, fiber_length, time, o["rtol"], o["atol"],
             column(np.asarray(o["atol"] * params._values["optimal_fiber_length"]), shape), o["h_max"], o["max_steps"],
             o["events"], [known.index(k) for k in self.outputs], o["threads"],
         )
-        self._core.set_h_next(h)
+        # the lean path: the instance's step is the core's own (the method below documents it)
         self.step = self._core.step  # type: ignore[method-assign]
 
     def __repr__(self) -> str:
