@@ -1,21 +1,21 @@
 //! PyO3 glue for `thelen._core`: shape and dtype checks, copy in, release
 //! the interpreter, compute in the Rust core, convert errors. No model code.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
-
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
-use pyo3::exceptions::{PyKeyboardInterrupt, PyRuntimeError, PyValueError};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 use pyo3::sync::PyOnceLock;
 
-use thelen::batch::{self, Cancel, Column, ParamColumns, StateColumns};
+use thelen::batch::{self, Column, ParamColumns, StateColumns};
 use thelen::curves;
-use thelen::{Formulation, ThelenError};
+use thelen::Formulation;
 
+mod errors;
 mod stepper;
+mod threads;
+
+use errors::{batch_error, error_object};
+use threads::{max_threads, run};
 
 /// Run `$body` with `$M` the formulation named `$name` ("opensim2" / "opensim4").
 macro_rules! with_formulation {
@@ -83,102 +83,6 @@ fn param_columns<'a, M: Formulation>(params: &'a [Arr<'_>], n: usize) -> PyResul
         .collect()
 }
 
-/// The most worker threads a call may ask for: 4 per core (more only
-/// oversubscribes the machine; each distinct count keeps a pool alive).
-fn max_threads() -> usize {
-    static MAX: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
-    *MAX.get_or_init(|| 4 * std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
-
-/// The most thread pools kept alive at once (distinct `threads` counts).
-const MAX_POOLS: usize = 4;
-
-/// The pool of `threads` threads (None: rayon's global pool), built once per
-/// count and reused by every later call (at most `MAX_POOLS` counts are kept).
-fn pool(threads: Option<usize>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
-    static POOLS: Mutex<Option<HashMap<usize, Arc<rayon::ThreadPool>>>> = Mutex::new(None);
-    let Some(k) = threads else { return Ok(None) };
-    if k == 0 || k > max_threads() {
-        return Err(PyValueError::new_err(format!("threads must be in [1, {}], got {k}", max_threads())));
-    }
-    let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
-    let pools = pools.get_or_insert_with(HashMap::new);
-    if let Some(p) = pools.get(&k) {
-        return Ok(Some(p.clone()));
-    }
-    if pools.len() >= MAX_POOLS {
-        // a pool's threads end when its last user drops it
-        pools.clear();
-    }
-    let p = Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(k)
-            .build()
-            .map_err(|e| PyRuntimeError::new_err(format!("cannot start {k} threads: {e}")))?,
-    );
-    pools.insert(k, p.clone());
-    Ok(Some(p))
-}
-
-/// Run `work` on `threads` threads with the interpreter released. A `long`
-/// call runs on a helper thread while this one checks for signals every
-/// 20 ms: Ctrl-C (or any signal whose handler raises) sets the work's
-/// `Cancel` flag, waits for it to stop (between chunks or step attempts) and
-/// raises the handler's exception, KeyboardInterrupt for SIGINT. A short call
-/// runs here directly (it ends before a signal would matter).
-///
-/// `serial`: the work runs on the calling thread whatever the pool (one
-/// chunk of states, a few muscles), so no pool is entered: `threads=` then
-/// costs nothing.
-fn run<T: Send>(
-    py: Python<'_>,
-    threads: Option<usize>,
-    (long, serial): (bool, bool),
-    work: impl FnOnce(&Cancel) -> T + Send,
-) -> PyResult<T> {
-    let pool = if serial && threads.is_some_and(|k| k >= 1 && k <= max_threads()) { None } else { pool(threads)? };
-    let cancel = Cancel::new(false);
-    let exec = |c: &Cancel| match &pool {
-        Some(p) => p.install(|| work(c)),
-        None => work(c),
-    };
-    if !long {
-        return Ok(py.detach(|| exec(&cancel)));
-    }
-    let done = (Mutex::new(false), std::sync::Condvar::new());
-    std::thread::scope(|scope| {
-        let (cancel, done) = (&cancel, &done);
-        let handle = scope.spawn(move || {
-            // says "done" when the work ends, also by a panic (then join reports it)
-            struct Done<'d>(&'d (Mutex<bool>, std::sync::Condvar));
-            impl Drop for Done<'_> {
-                fn drop(&mut self) {
-                    *self.0 .0.lock().unwrap_or_else(|e| e.into_inner()) = true;
-                    self.0 .1.notify_all();
-                }
-            }
-            let _done = Done(done);
-            exec(cancel)
-        });
-        loop {
-            let finished = py.detach(|| {
-                let g = done.0.lock().unwrap_or_else(|e| e.into_inner());
-                let (g, _) = done.1.wait_timeout_while(g, Duration::from_millis(20), |d| !*d).unwrap_or_else(|e| e.into_inner());
-                *g
-            });
-            if finished {
-                break;
-            }
-            if let Err(e) = py.check_signals() {
-                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
-                let _ = py.detach(|| handle.join());
-                return Err(e);
-            }
-        }
-        handle.join().map_err(|_| PyRuntimeError::new_err("the computation panicked"))
-    })
-}
-
 /// `numpy.empty(shape)` (float64): a failed allocation is Python's MemoryError, not a panic.
 fn empty<'py>(py: Python<'py>, rows: usize, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
     static EMPTY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
@@ -191,59 +95,6 @@ fn empty1<'py>(py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>>
     static EMPTY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
     let f = EMPTY.get_or_try_init(py, || -> PyResult<Py<PyAny>> { Ok(py.import("numpy")?.getattr("empty")?.unbind()) })?;
     Ok(f.bind(py).call1((n,))?.cast_into::<PyArray1<f64>>()?)
-}
-
-/// A core error as the exception of `thelen.errors` that it is, carrying
-/// the enum's fields as attributes (`field`, `value`, `expected`, `reason`,
-/// `t`) and `index` (the flat position of the state or muscle, None where
-/// there is none). The one place where the core's errors become Python's:
-/// `InvalidParam` is ParameterError, `InvalidInput` InputError,
-/// `NoEquilibrium` EquilibriumError, `Integration` SimulationError, and
-/// `Interrupted` KeyboardInterrupt. The message is the error's `Display`.
-fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &ThelenError, prefix: &str) -> PyResult<Bound<'py, PyAny>> {
-    static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
-    if let ThelenError::Interrupted = e {
-        return Ok(PyKeyboardInterrupt::new_err("interrupted").into_value(py).into_bound(py).into_any());
-    }
-    let errors = ERRORS.get_or_try_init(py, || -> PyResult<Py<PyModule>> { Ok(py.import("thelen.errors")?.unbind()) })?.bind(py);
-    let kw = PyDict::new(py);
-    kw.set_item("index", index)?;
-    let class = match e {
-        ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected } => {
-            kw.set_item("field", *field)?;
-            kw.set_item("value", *value)?;
-            kw.set_item("expected", *expected)?;
-            if matches!(e, ThelenError::InvalidParam { .. }) { "ParameterError" } else { "InputError" }
-        }
-        ThelenError::NoEquilibrium { reason } => {
-            kw.set_item("reason", reason)?;
-            "EquilibriumError"
-        }
-        ThelenError::Integration { t, reason, cause } => {
-            kw.set_item("t", *t)?;
-            kw.set_item("reason", reason)?;
-            // the quantity that left its domain, where one did
-            if let Some(ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected }) =
-                cause.as_deref()
-            {
-                kw.set_item("field", *field)?;
-                kw.set_item("value", *value)?;
-                kw.set_item("expected", *expected)?;
-            }
-            "SimulationError"
-        }
-        ThelenError::Interrupted => unreachable!("handled above"),
-    };
-    errors.getattr(class)?.call((format!("{prefix}{e}"),), Some(&kw))
-}
-
-/// A core failure of a batch (the flat index of the state, its error) as
-/// the typed Python exception (see `error_object`).
-fn batch_error(py: Python<'_>, (i, e): (usize, ThelenError)) -> PyErr {
-    match error_object(py, Some(i), &e, "") {
-        Ok(obj) => PyErr::from_value(obj),
-        Err(err) => err,
-    }
 }
 
 /// Calls of at least this many states run interruptibly (see `run`).
