@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from thelen.cli import main
+from cli_support import one_line_error, run
 from thelen.compare import Comparison, compare, parse_label, unit_of
 from thelen.errors import FileFormatError
 from thelen.io import StoTable, read_sto, write_sto
@@ -24,18 +23,6 @@ STATES_2X = DATA / "leg6dof9musc_os2x" / "leg6dof9musc_added_mass_states.sto"  #
 MUSCLES = ["bifemlh_r", "bifemsh_r", "glut_max2_r", "psoas_r", "rect_fem_r", "vas_int_r", "med_gas_r", "soleus_r",
            "tib_ant_r"]
 
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def one_line_error(res, *needles):
-    assert res.exit_code == 1, res.output
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("thelen: error: "), res.stderr
-    for n in needles:
-        assert str(n) in lines[0], (n, lines[0])
-    return lines[0]
 
 
 # -- labels --------------------------------------------------------------------------------------

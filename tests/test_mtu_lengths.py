@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from thelen.cli import main
+from cli_support import one_line_error, run
 from thelen.errors import FileFormatError, UnknownMuscleError
 from thelen.io import StoTable, read_sto
 
@@ -39,18 +38,6 @@ ARM = DATA / "models" / "arm26.osim"
 MUSCLES = ["bifemlh_r", "bifemsh_r", "glut_max2_r", "psoas_r", "rect_fem_r", "vas_int_r", "med_gas_r", "soleus_r",
            "tib_ant_r"]
 
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def one_line_error(res, *needles):
-    assert res.exit_code == 1, res.output
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("thelen: error: "), res.stderr
-    for n in needles:
-        assert str(n) in lines[0], (n, lines[0])
-    return lines[0]
 
 
 def test_without_opensim_a_one_line_error_naming_the_extra(monkeypatch, tmp_path):

@@ -4,7 +4,6 @@ estimated before any work; a full disk names the file; no NumPy warnings."""
 
 from __future__ import annotations
 
-import errno
 import os
 import shutil
 import subprocess
@@ -12,12 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from thelen.cli import main
 from thelen.io import sto as sto_module
 
 from broken_files import BROKEN
+from cli_support import full_disk, one_line_error, run
 
 HERE = Path(__file__).resolve().parent
 DATA = HERE / "data"
@@ -29,20 +27,6 @@ STATES = TRIAL / "leg6dof9musc_added_mass_states.sto"
 ARM = DATA / "legacy_v20302_arm26.osim"
 
 
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def one_line_error(res, *needles, code=1):
-    assert res.exit_code == code, f"exit {res.exit_code}: {res.output}"
-    assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1, f"expected one line on stderr, got {res.stderr!r}"
-    assert lines[0].startswith("thelen: error: "), lines[0]
-    assert "Warning" not in res.stderr and "Traceback" not in res.output
-    for n in needles:
-        assert str(n) in lines[0], f"{n!r} not in {lines[0]!r}"
-    return lines[0]
 
 
 def _arm(tmp_path, *extra):
@@ -200,25 +184,7 @@ def test_outputs_that_are_not_inputs_still_work(tmp_path):
 
 # -- item 7: a full disk names the file --------------------------------------------------------------------
 def test_a_full_disk_is_one_line_naming_the_file(tmp_path, monkeypatch):
-    real_fdopen = os.fdopen
-
-    class Full:
-        def __init__(self, f):
-            self.f = f
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            self.f.close()
-
-        def write(self, text):
-            raise OSError(errno.ENOSPC, "No space left on device")
-
-        def __getattr__(self, name):
-            return getattr(self.f, name)
-
-    monkeypatch.setattr(sto_module.os, "fdopen", lambda *a, **k: Full(real_fdopen(*a, **k)))
+    full_disk(monkeypatch)
     out = tmp_path / "out.sto"
     res = run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.5", "--mtu-length", "0.3", "-o", out, "-q")
     one_line_error(res, str(out), "No space left on device")

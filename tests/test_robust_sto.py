@@ -14,9 +14,9 @@ import pytest
 
 from thelen import FileFormatError
 from thelen.io import StoTable, read_sto, write_sto
-from thelen.io import sto as sto_module
 
 from broken_files import assert_broken
+from cli_support import full_disk
 
 
 @pytest.mark.parametrize(
@@ -85,25 +85,7 @@ def test_write_sto_keeps_printable_unicode_and_inner_tabs(tmp_path):
 
 
 def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
-    real_fdopen = os.fdopen
-
-    class Full:
-        def __init__(self, f):
-            self.f = f
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            self.f.close()
-
-        def write(self, text):
-            raise OSError(errno.ENOSPC, "No space left on device")
-
-        def __getattr__(self, name):
-            return getattr(self.f, name)
-
-    monkeypatch.setattr(sto_module.os, "fdopen", lambda *a, **k: Full(real_fdopen(*a, **k)))
+    full_disk(monkeypatch)
     target = tmp_path / "out.sto"
     with pytest.raises(OSError) as ei:
         write_sto(target, ([0.0, 1.0], {"a": [1.0, 2.0]}))
