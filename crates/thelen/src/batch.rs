@@ -5,6 +5,8 @@
 //! copied `n` times. Outputs are written in place; the work is split into
 //! chunks whose results do not depend on the thread count.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use rayon::prelude::*;
 
 use crate::error::ThelenError;
@@ -357,59 +359,61 @@ pub fn simulate_some_from<M: Formulation>(
         }
         failure
     };
-    // A chunk of jobs: the start states, then the muscles that have one
-    // integrated side by side (`simulate::simulate_many`).
-    let run_chunk = |start: usize, end: usize| -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
-        let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> = (start..end)
-            .map(|_| (simulate::Stats::default(), Ok(())))
-            .collect();
-        let mut lane_jobs = Vec::with_capacity(end - start);
-        let mut index = Vec::with_capacity(end - start);
-        for i in start..end {
-            let job = &jobs[i];
-            match initial_state(job, t_out[0]) {
-                Ok(y0) => {
-                    lane_jobs.push((job.muscle, job.inputs, y0, job.options));
-                    index.push(i);
-                }
-                Err(e) => {
-                    let sol = simulate::Solution {
-                        activation: vec![f64::NAN; nt],
-                        fiber_length: vec![f64::NAN; nt],
-                        stats: simulate::Stats::default(),
-                        status: Err(e),
-                    };
-                    let _ = write_row(i, job, &sol);
-                    status[i - start] = (sol.stats, sol.status);
-                }
-            }
-        }
-        simulate::simulate_many_until(&lane_jobs, t_out, cancel, |k, sol| {
-            let i = index[k];
+    // Each thread integrates its own lanes (`simulate::simulate_from`) and
+    // draws the muscles from one shared counter, one at a time as its lanes
+    // free up (a muscle's start state is computed when it is drawn): the
+    // threads stay busy until the last muscles, whatever each one costs.
+    let next = AtomicUsize::new(0);
+    let run_thread = || -> Vec<(usize, simulate::Stats, Result<(), ThelenError>)> {
+        let mut source = Shared { jobs, next: &next, t0: t_out[0] };
+        let mut done = Vec::new();
+        simulate::simulate_from(&mut source, t_out, cancel, |i, sol| {
             let failure = write_row(i, &jobs[i], &sol);
             // a result outside the domain is earlier than an integration failure (the states are NaN after that)
             let st = match failure {
                 Some(e) => Err(e),
                 None => sol.status,
             };
-            status[i - start] = (sol.stats, st);
+            done.push((i, sol.stats, st));
         });
-        status
+        done
     };
     let n = jobs.len();
     let threads = rayon::current_num_threads().max(1);
-    // a few chunks per thread (load balance), each large enough to keep the lanes full
-    let chunk = n.div_ceil(4 * threads).max(SERIAL_MUSCLES);
-    if n <= chunk || serial {
-        // one chunk: run it here, without waking the thread pool
-        return run_chunk(0, n);
+    let parts: Vec<Vec<_>> = if serial || threads == 1 || simulate_is_serial(n) {
+        // on the calling thread, without waking the thread pool
+        vec![run_thread()]
+    } else {
+        (0..threads.min(n.div_ceil(simulate::LANES))).into_par_iter().map(|_| run_thread()).collect()
+    };
+    let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> =
+        (0..n).map(|_| (simulate::Stats::default(), Err(ThelenError::Interrupted))).collect();
+    for (i, stats, st) in parts.into_iter().flatten() {
+        status[i] = (stats, st);
     }
-    let starts: Vec<usize> = (0..n).step_by(chunk).collect();
-    let parts: Vec<Vec<_>> = starts
-        .into_par_iter()
-        .map(|s| run_chunk(s, (s + chunk).min(n)))
-        .collect();
-    parts.into_iter().flatten().collect()
+    status
+}
+
+/// The muscles of a batch, drawn by several threads from one counter.
+struct Shared<'s, 'a, M: Formulation> {
+    jobs: &'s [Job<'a, M>],
+    next: &'s AtomicUsize,
+    t0: f64,
+}
+
+impl<'a, M: Formulation> simulate::JobSource<'a, M> for Shared<'_, 'a, M> {
+    fn len(&self) -> usize {
+        self.jobs.len()
+    }
+    fn next(&mut self) -> Option<(usize, Result<simulate::Job<'a, M>, ThelenError>)> {
+        let i = self.skip()?;
+        let job = &self.jobs[i];
+        Some((i, initial_state(job, self.t0).map(|y0| (job.muscle, job.inputs, y0, job.options))))
+    }
+    fn skip(&mut self) -> Option<usize> {
+        let i = self.next.fetch_add(1, Ordering::Relaxed);
+        (i < self.jobs.len()).then_some(i)
+    }
 }
 
 /// The isometric fiber length of `n` (activation, muscle-tendon length)

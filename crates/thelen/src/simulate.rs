@@ -229,7 +229,8 @@ pub fn simulate_one<M: Formulation>(
     opts: &Options,
 ) -> Solution {
     let mut out = None;
-    simulate_lanes::<M, 1, _>(&[(*m, *inputs, initial, *opts)], t_out, &NEVER, |_, sol| {
+    let jobs = [(*m, *inputs, initial, *opts)];
+    simulate_lanes::<M, 1, _, _>(&mut Slice { jobs: &jobs, next: 0 }, t_out, &NEVER, |_, sol| {
         out = Some(sol)
     });
     out.expect("one job, one solution")
@@ -265,17 +266,69 @@ pub fn simulate_many_until<M: Formulation, F: FnMut(usize, Solution)>(
     cancel: &Cancel,
     emit: F,
 ) {
-    dispatch(Vectors::Best, jobs, t_out, cancel, emit)
+    dispatch(Vectors::Best, &mut Slice { jobs, next: 0 }, t_out, cancel, emit)
+}
+
+/// [`simulate_many_until`] on the muscles `source` hands out, one at a time
+/// as lanes become free: several threads may draw from one shared source
+/// (`batch::simulate_some_from`), each integrating its own lanes.
+pub fn simulate_from<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+    source: &mut S,
+    t_out: &'a [f64],
+    cancel: &Cancel,
+    emit: F,
+) {
+    dispatch(Vectors::Best, source, t_out, cancel, emit)
+}
+
+/// Where the lockstep lanes take their muscles from, one at a time.
+pub trait JobSource<'a, M: Formulation> {
+    /// The number of muscles in all (what the lane width is chosen by).
+    fn len(&self) -> usize;
+    /// The next muscle: its index and job, or the error of preparing it
+    /// (then it is emitted as failed, with NaN states); `None` when none is left.
+    fn next(&mut self) -> Option<(usize, Result<Job<'a, M>, ThelenError>)>;
+    /// The next muscle's index, unprepared (after a cancel: it is emitted as interrupted).
+    fn skip(&mut self) -> Option<usize>;
+}
+
+/// The jobs of a slice, in order.
+struct Slice<'s, 'a, M: Formulation> {
+    jobs: &'s [Job<'a, M>],
+    next: usize,
+}
+
+impl<'a, M: Formulation> JobSource<'a, M> for Slice<'_, 'a, M> {
+    fn len(&self) -> usize {
+        self.jobs.len()
+    }
+    fn next(&mut self) -> Option<(usize, Result<Job<'a, M>, ThelenError>)> {
+        let k = self.skip()?;
+        Some((k, Ok(self.jobs[k])))
+    }
+    fn skip(&mut self) -> Option<usize> {
+        let k = self.next;
+        (k < self.jobs.len()).then(|| {
+            self.next += 1;
+            k
+        })
+    }
 }
 
 /// [`simulate_many`] with the lanes compiled for `v`.
 pub fn simulate_many_on<M: Formulation, F: FnMut(usize, Solution)>(v: Vectors, jobs: &[Job<M>], t_out: &[f64], emit: F) {
-    dispatch(v, jobs, t_out, &NEVER, emit)
+    dispatch(v, &mut Slice { jobs, next: 0 }, t_out, &NEVER, emit)
 }
 
-fn dispatch<M: Formulation, F: FnMut(usize, Solution)>(v: Vectors, jobs: &[Job<M>], t_out: &[f64], cancel: &Cancel, emit: F) {
+fn dispatch<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+    v: Vectors,
+    jobs: &mut S,
+    t_out: &'a [f64],
+    cancel: &Cancel,
+    emit: F,
+) {
     if jobs.len() < 4 || v == Vectors::Single {
-        return simulate_lanes::<M, 1, F>(jobs, t_out, cancel, emit);
+        return simulate_lanes::<M, 1, S, F>(jobs, t_out, cancel, emit);
     }
     #[cfg(target_arch = "x86_64")]
     {
@@ -288,44 +341,48 @@ fn dispatch<M: Formulation, F: FnMut(usize, Solution)>(v: Vectors, jobs: &[Job<M
             return unsafe { simulate_avx2(jobs, t_out, cancel, emit) };
         }
     }
-    simulate_lanes::<M, LANES, F>(jobs, t_out, cancel, emit)
+    simulate_lanes::<M, LANES, S, F>(jobs, t_out, cancel, emit)
 }
 
 // The same code compiled for wider vectors. No fused multiply-add is enabled
 // and none is written, so every path gives the same bits.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn simulate_avx512<M: Formulation, F: FnMut(usize, Solution)>(
-    jobs: &[Job<M>],
-    t_out: &[f64],
+unsafe fn simulate_avx512<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+    jobs: &mut S,
+    t_out: &'a [f64],
     cancel: &Cancel,
     emit: F,
 ) {
-    simulate_lanes::<M, LANES, F>(jobs, t_out, cancel, emit)
+    simulate_lanes::<M, LANES, S, F>(jobs, t_out, cancel, emit)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn simulate_avx2<M: Formulation, F: FnMut(usize, Solution)>(
-    jobs: &[Job<M>],
-    t_out: &[f64],
+unsafe fn simulate_avx2<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+    jobs: &mut S,
+    t_out: &'a [f64],
     cancel: &Cancel,
     emit: F,
 ) {
-    simulate_lanes::<M, LANES, F>(jobs, t_out, cancel, emit)
+    simulate_lanes::<M, LANES, S, F>(jobs, t_out, cancel, emit)
 }
 
 #[inline(always)]
-fn simulate_lanes<M: Formulation, const L: usize, F: FnMut(usize, Solution)>(
-    jobs: &[Job<M>],
-    t_out: &[f64],
+fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+    jobs: &mut S,
+    t_out: &'a [f64],
     cancel: &Cancel,
     mut emit: F,
 ) {
     let mut runs: [Option<Run<M>>; L] = std::array::from_fn(|_| None);
     let mut ml = M::Lanes::<L>::default();
     let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
-    let mut next_job = 0usize;
+    let nan_solution = |status| {
+        let n = t_out.len();
+        Solution { activation: vec![f64::NAN; n], fiber_length: vec![f64::NAN; n], stats: Stats::default(), status }
+    };
+    let mut drained = false;
     let mut steps = [Step {
         t0: 0.0,
         t1: 0.0,
@@ -343,10 +400,8 @@ fn simulate_lanes<M: Formulation, const L: usize, F: FnMut(usize, Solution)>(
                 sol.status = Err(ThelenError::Interrupted);
                 emit(run.job, sol);
             }
-            for job in next_job..jobs.len() {
-                let n = t_out.len();
-                let sol = Solution { activation: vec![f64::NAN; n], fiber_length: vec![f64::NAN; n], stats: Stats::default(), status: Err(ThelenError::Interrupted) };
-                emit(job, sol);
+            while let Some(job) = jobs.skip() {
+                emit(job, nan_solution(Err(ThelenError::Interrupted)));
             }
             return;
         }
@@ -355,17 +410,24 @@ fn simulate_lanes<M: Formulation, const L: usize, F: FnMut(usize, Solution)>(
         for i in 0..L {
             loop {
                 if runs[i].is_none() {
-                    if next_job == jobs.len() {
+                    let next = if drained { None } else { jobs.next() };
+                    let Some((k, job)) = next else {
                         // idle: a harmless state (normal numbers throughout)
+                        drained = true;
                         let (_, (u, l)) = ml.benign_state(i);
                         ul.set_constant(i, u);
                         ll.set_constant(i, l);
                         break;
-                    }
-                    let (m, inputs, initial, opts) = jobs[next_job];
+                    };
+                    let (m, inputs, initial, opts) = match job {
+                        Ok(job) => job,
+                        Err(e) => {
+                            emit(k, nan_solution(Err(e)));
+                            continue;
+                        }
+                    };
                     ml.set(i, &m);
-                    runs[i] = Some(Run::new(next_job, m, inputs, t_out, initial, opts));
-                    next_job += 1;
+                    runs[i] = Some(Run::new(k, m, inputs, t_out, initial, opts));
                 }
                 let run = runs[i].as_mut().unwrap();
                 if run.next_attempt() {
