@@ -46,7 +46,8 @@
 
 use crate::curves::{EPSILON, EXTRAP};
 use crate::dopri5::{
-    step_lanes, Attempt, Begin, Control, Dopri5, Dopri5Error, LaneRhs, Segment, SegmentEnd, Step,
+    step_lanes, verdict_lanes, Attempt, Begin, Control, Dopri5, Dopri5Error, LaneEnds, LaneRhs, Segment, SegmentEnd,
+    Step, Verdict,
 };
 use crate::batch::{cancelled, Cancel, NEVER};
 use crate::error::ThelenError;
@@ -392,6 +393,7 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         k: [[0.0; 2]; 7],
         err: [0.0; 2],
     }; L];
+    let mut ends = LaneEnds { y0: [[0.0; L]; 2], y1: [[0.0; L]; 2], err: [[0.0; L]; 2] };
     loop {
         if cancelled(cancel) {
             // every muscle not finished ends here, interrupted (its states so far are kept)
@@ -471,14 +473,23 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
             g: [[0.0; L]; NSWITCH],
             lmt: [0.0; L],
         };
-        let failed =
-            step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut steps);
+        let failed = step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut steps, &mut ends);
+        // the error test and the step-size controller of every lane at once
+        let (mut rtol, mut atol, mut beta, mut ln_err_old) = ([1.0; L], [[1.0; L]; 2], [0.0; L], [0.0; L]);
+        for i in 0..L {
+            if let Some(r) = &runs[i] {
+                (rtol[i], beta[i]) = (r.solver.rtol, r.solver.beta);
+                (atol[0][i], atol[1][i]) = (r.solver.atol[0], r.solver.atol[1]);
+                ln_err_old[i] = r.seg.as_ref().unwrap().ln_err_old();
+            }
+        }
+        let verdicts = verdict_lanes(&rtol, &atol, &beta, &ln_err_old, &ends);
         let g1 = rhs.g;
         for (i, e) in failed.into_iter().enumerate() {
             if let Some(r) = runs[i].as_mut() {
                 r.solver.stats.n_fev += n_fev[i];
                 let g: [f64; NSWITCH] = std::array::from_fn(|k| g1[k][i]);
-                r.take(e.map_or(Ok(&steps[i]), Err), &g);
+                r.take(e.map_or(Ok((&steps[i], verdicts[i])), Err), &g);
             }
         }
     }
@@ -813,13 +824,13 @@ impl<'a, M: Formulation> Run<'a, M> {
 
     /// Takes the stages of the attempt in flight; `g1` are the switching
     /// functions at its end (the last stage, FSAL).
-    fn take(&mut self, st: Result<&Step<2>, Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
+    fn take(&mut self, st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
         let at = self.attempt.take().unwrap();
         let mut seg = self.seg.take().unwrap();
         let (alone, track) = (&self.alone, &mut self.track);
         let (t_out, events, floor) = (self.t_out, self.events, self.floor);
         let mut on_step = |st: &Step<2>| track.on_step(alone, t_out, events, floor, st, g1);
-        let concluded = self.solver.conclude(&mut seg, &at, st, &mut on_step);
+        let concluded = self.solver.conclude_judged(&mut seg, &at, st, &mut on_step);
         match concluded {
             Ok(None) => self.seg = Some(seg),
             Ok(Some(end)) => self.segment_ended(end),

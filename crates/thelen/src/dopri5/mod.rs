@@ -58,126 +58,11 @@
 
 use core::fmt;
 
-/// The Dormand–Prince RK5(4)7M coefficients (Dormand & Prince 1980;
-/// Hairer, Nørsett & Wanner, Table II.5.2) and Shampine's dense-output
-/// coefficients (Hairer et al., sec. II.6).
-///
-/// Every entry is the correctly rounded `f64` value of an exact rational
-/// (Rust evaluates `p / q` in IEEE double arithmetic, which rounds
-/// correctly; all numerators and denominators are exact in `f64`).
-pub mod tableau {
-    /// Number of stages.
-    pub const STAGES: usize = 7;
+pub mod tableau;
+mod lanes;
+pub use lanes::{step_lanes, verdict_lanes, LaneEnds, LaneRhs};
 
-    /// Nodes `c_i`.
-    pub const C: [f64; 7] = [0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0];
-
-    /// Runge–Kutta matrix `a_ij` (strictly lower triangular).
-    pub const A: [[f64; 7]; 7] = [
-        [0.0; 7],
-        [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0, 0.0],
-        [
-            19372.0 / 6561.0,
-            -25360.0 / 2187.0,
-            64448.0 / 6561.0,
-            -212.0 / 729.0,
-            0.0,
-            0.0,
-            0.0,
-        ],
-        [
-            9017.0 / 3168.0,
-            -355.0 / 33.0,
-            46732.0 / 5247.0,
-            49.0 / 176.0,
-            -5103.0 / 18656.0,
-            0.0,
-            0.0,
-        ],
-        [
-            35.0 / 384.0,
-            0.0,
-            500.0 / 1113.0,
-            125.0 / 192.0,
-            -2187.0 / 6784.0,
-            11.0 / 84.0,
-            0.0,
-        ],
-    ];
-
-    /// Weights `b_i` of the propagated 5th-order solution (equal to the
-    /// last row of [`A`]: FSAL).
-    pub const B: [f64; 7] = [
-        35.0 / 384.0,
-        0.0,
-        500.0 / 1113.0,
-        125.0 / 192.0,
-        -2187.0 / 6784.0,
-        11.0 / 84.0,
-        0.0,
-    ];
-
-    /// Weights `b̂_i` of the embedded 4th-order solution.
-    pub const B_HAT: [f64; 7] = [
-        5179.0 / 57600.0,
-        0.0,
-        7571.0 / 16695.0,
-        393.0 / 640.0,
-        -92097.0 / 339200.0,
-        187.0 / 2100.0,
-        1.0 / 40.0,
-    ];
-
-    /// Error weights `e_i = b_i - b̂_i`, each the rounded exact rational
-    /// (not the rounded difference of the rounded `B` and `B_HAT`).
-    pub const E: [f64; 7] = [
-        71.0 / 57600.0,
-        0.0,
-        -71.0 / 16695.0,
-        71.0 / 1920.0,
-        -17253.0 / 339200.0,
-        22.0 / 525.0,
-        -1.0 / 40.0,
-    ];
-
-    /// Shampine's (1986) dense-output coefficients `d_i` (Hairer et al.,
-    /// sec. II.6, routine `CONTD5`); see [`dense_weights`].
-    pub const D: [f64; 7] = [
-        -12715105075.0 / 11282082432.0,
-        0.0,
-        87487479700.0 / 32700410799.0,
-        -10690763975.0 / 1880347072.0,
-        701980252875.0 / 199316789632.0,
-        -1453857185.0 / 822651844.0,
-        69997945.0 / 29380423.0,
-    ];
-
-    /// Weights `b_i(θ)` of the continuous extension,
-    /// `u(t0 + θh) = y0 + h Σ b_i(θ) k_i`, where
-    ///
-    /// `b_i(θ) = θ b_i + θ(1-θ)(δ_i1 - b_i) + θ²(1-θ)(2 b_i - δ_i1 - δ_i7)
-    ///          + θ²(1-θ)² d_i`.
-    ///
-    /// This is the polynomial form of Hairer's Horner scheme (see
-    /// [`super::Step::dense`]); `b_i(1) = b_i` and `b_i(0) = 0`. Provided
-    /// for verification; [`super::Step::dense`] evaluates the (better
-    /// conditioned) Horner form instead.
-    pub fn dense_weights(theta: f64) -> [f64; 7] {
-        let t1 = 1.0 - theta;
-        let mut w = [0.0; 7];
-        for i in 0..7 {
-            let d1 = if i == 0 { 1.0 } else { 0.0 };
-            let d7 = if i == 6 { 1.0 } else { 0.0 };
-            w[i] = theta * B[i]
-                + theta * t1 * (d1 - B[i])
-                + theta * theta * t1 * (2.0 * B[i] - d1 - d7)
-                + theta * theta * t1 * t1 * D[i];
-        }
-        w
-    }
-}
+use crate::fastmath::{exp_polynomial, ln_polynomial};
 
 use tableau::{A, C, D, E};
 
@@ -295,18 +180,7 @@ impl<const N: usize> Step<N> {
     /// `sqrt(mean((err_i / (atol_i + rtol max(|y0_i|, |y1_i|)))^2))`.
     /// A component with zero error counts as zero even if its scale is zero.
     pub fn error_norm(&self, rtol: f64, atol: &[f64; N]) -> f64 {
-        if N == 0 {
-            return 0.0;
-        }
-        let mut s = 0.0;
-        for i in 0..N {
-            if self.err[i] != 0.0 {
-                let sk = atol[i] + rtol * self.y0[i].abs().max(self.y1[i].abs());
-                let r = self.err[i] / sk;
-                s += r * r;
-            }
-        }
-        (s / N as f64).sqrt()
+        error_norm(rtol, atol, &self.y0, &self.y1, &self.err)
     }
 
     /// Dense output: the 4th-order continuous extension (Shampine 1986;
@@ -346,6 +220,60 @@ impl<const N: usize> Step<N> {
         }
         out
     }
+}
+
+/// Hairer's error norm of a step from `y0` to `y1` with local error `err`
+/// (see [`Step::error_norm`]), written without branches (a component with
+/// zero error adds zero) so that [`verdict_lanes`] vectorizes it.
+#[inline(always)]
+pub fn error_norm<const N: usize>(rtol: f64, atol: &[f64; N], y0: &[f64; N], y1: &[f64; N], err: &[f64; N]) -> f64 {
+    if N == 0 {
+        return 0.0;
+    }
+    let mut s = 0.0;
+    for i in 0..N {
+        let sk = atol[i] + rtol * y0[i].abs().max(y1[i].abs());
+        let r = err[i] / sk;
+        s += if err[i] != 0.0 { r * r } else { 0.0 };
+    }
+    (s / N as f64).sqrt()
+}
+
+/// The error test's numbers of one step attempt, which
+/// [`Dopri5::conclude_judged`] acts on: computed for every lane at once by
+/// [`verdict_lanes`], with the same bits as one at a time ([`verdict`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Verdict {
+    /// Hairer's error norm ([`Step::error_norm`]); the step passes when `err <= 1`.
+    pub err: f64,
+    /// `ln err` ([`ln_polynomial`]).
+    pub ln_err: f64,
+    /// The PI controller's ratio `h / h_new` before the safety factor and the
+    /// clamps (Hairer et al. IV.2.43c): `err^expo1 / err_old^beta` for a step
+    /// that passes, `err^expo1` for one that fails, `expo1 = 1/5 - 0.75 beta`,
+    /// as [`exp_polynomial`] of its logarithm.
+    pub fac: f64,
+}
+
+/// The [`Verdict`] on a step from `y0` to `y1` with local error `err`,
+/// given the controller's `beta` and the log of the last accepted step's
+/// error norm (`Segment::ln_err_old`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn verdict<const N: usize>(
+    rtol: f64,
+    atol: &[f64; N],
+    beta: f64,
+    ln_err_old: f64,
+    y0: &[f64; N],
+    y1: &[f64; N],
+    err: &[f64; N],
+) -> Verdict {
+    let e = error_norm(rtol, atol, y0, y1, err);
+    let ln_err = ln_polynomial(e);
+    let expo1 = 0.2 - 0.75 * beta;
+    let x = if e <= 1.0 { expo1 * ln_err - beta * ln_err_old } else { expo1 * ln_err };
+    Verdict { err: e, ln_err, fac: exp_polynomial(x) }
 }
 
 /// How a segment integrated by [`Dopri5::integrate_segment`] ended.
@@ -763,8 +691,7 @@ impl<const N: usize> Dopri5<N> {
     where
         CB: FnMut(&Step<N>) -> Control,
     {
-        let (t, t1, last) = (seg.t, at.t1, at.last);
-        let h_step = t1 - t;
+        let (t, h_step) = (seg.t, at.t1 - seg.t);
         let st = match st {
             Ok(st) => st,
             // A trial step whose stages leave the domain (or give a
@@ -781,16 +708,43 @@ impl<const N: usize> Dopri5<N> {
             }
             Err(e) => return Err(e),
         };
-        let err = st.error_norm(self.rtol, &self.atol);
+        let v = self.verdict(seg, st);
+        self.conclude_judged(seg, at, Ok((st, v)), on_step)
+    }
+
+    /// The [`Verdict`] on the attempt `st` of segment `seg`.
+    #[inline(always)]
+    pub fn verdict(&self, seg: &Segment<N>, st: &Step<N>) -> Verdict {
+        verdict(self.rtol, &self.atol, self.beta, seg.ln_err_old, &st.y0, &st.y1, &st.err)
+    }
+
+    /// [`Dopri5::conclude`] given the attempt's [`Verdict`] (which
+    /// [`verdict_lanes`] computes for many segments at once).
+    pub fn conclude_judged<Er, CB>(
+        &mut self,
+        seg: &mut Segment<N>,
+        at: &Attempt,
+        st: Result<(&Step<N>, Verdict), Dopri5Error<Er>>,
+        on_step: &mut CB,
+    ) -> Result<Option<SegmentEnd<N>>, Dopri5Error<Er>>
+    where
+        CB: FnMut(&Step<N>) -> Control,
+    {
+        let (t, t1, last) = (seg.t, at.t1, at.last);
+        let h_step = t1 - t;
+        let (st, v) = match st {
+            Ok(st) => st,
+            Err(e) => return self.conclude(seg, at, Err(e), on_step),
+        };
+        let (err, ln_err) = (v.err, v.ln_err);
         let h = seg.h;
 
         // PI controller (Hairer et al. IV.2.43c, DOPRI5). fac = 1/ratio =
         // err^expo1 / err_old^beta, as exp(expo1 ln err - beta ln err_old)
-        // (one logarithm and one exponential a step instead of two powers).
-        let expo1 = 0.2 - 0.75 * self.beta;
-        let ln_err = err.ln();
+        // (one logarithm and one exponential a step instead of two powers,
+        // both in plain arithmetic: `Verdict`).
         if err <= 1.0 {
-            let mut fac = (expo1 * ln_err - self.beta * seg.ln_err_old).exp();
+            let mut fac = v.fac;
             fac = (fac / self.safety).clamp(1.0 / self.fac_max, 1.0 / self.fac_min);
             let mut h_new = h_step / fac;
             if seg.rejected_last {
@@ -853,11 +807,7 @@ impl<const N: usize> Dopri5<N> {
         } else {
             self.stats.n_rejected += 1;
             seg.rejected_last = true;
-            let fac11 = if err.is_nan() {
-                f64::INFINITY
-            } else {
-                (expo1 * ln_err).exp()
-            };
+            let fac11 = if err.is_nan() { f64::INFINITY } else { v.fac };
             let fac = (fac11 / self.safety).min(1.0 / self.fac_min);
             seg.h = h_step / fac;
         }
@@ -895,6 +845,14 @@ pub struct Segment<const N: usize> {
     stopped: bool,
 }
 
+impl<const N: usize> Segment<N> {
+    /// ln of the last accepted step's error norm (at least ln 1e-4), which
+    /// the controller's next [`Verdict`] needs.
+    pub fn ln_err_old(&self) -> f64 {
+        self.ln_err_old
+    }
+}
+
 /// A step to try: from `t0` to `t1`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Attempt {
@@ -902,127 +860,4 @@ pub struct Attempt {
     pub t1: f64,
     /// It ends on the segment's target.
     last: bool,
-}
-
-/// The right-hand side of `L` independent problems, evaluated together
-/// (see [`step_lanes`]), one array per component. A trait rather than a
-/// closure so that it is inlined, and vectorized, where [`step_lanes`] is.
-pub trait LaneRhs<const N: usize, const L: usize> {
-    type Error;
-    /// Writes component `n` of `f(t_i, y_i)` into `d[n][i]` for every lane
-    /// (`y[n][i]`: component `n` of lane `i`); `false` where the state is
-    /// outside the domain of `f`.
-    fn eval(&mut self, t: &[f64; L], y: &[[f64; L]; N], d: &mut [[f64; L]; N]) -> [bool; L];
-    /// The error reported for lane `i`'s state `y` outside the domain.
-    fn domain_error(&self, i: usize, y: &[f64; N]) -> Self::Error;
-}
-
-/// [`Dopri5::step`] for `L` independent problems at once, the stages of
-/// each computed with the same operations in the same order (so each gets
-/// the same bits as from `step`), written into `steps[i]` for every `live`
-/// lane. A lane whose state leaves the domain of `f`, or whose derivative
-/// is not finite, gets that error instead (at the stage where `step` would
-/// report it; `steps[i]` is then left as it was). `n_fev[i]` counts lane
-/// `i`'s evaluations.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-pub fn step_lanes<const N: usize, const L: usize, F: LaneRhs<N, L>>(
-    f: &mut F,
-    live: &[bool; L],
-    t0: &[f64; L],
-    y0: &[[f64; N]; L],
-    f0: &[[f64; N]; L],
-    t1: &[f64; L],
-    n_fev: &mut [u64; L],
-    steps: &mut [Step<N>; L],
-) -> [Option<Dopri5Error<F::Error>>; L] {
-    // k[stage][component][lane]: the lane index innermost, so that it vectorizes
-    let mut k = [[[0.0; L]; N]; 7];
-    let mut h = [0.0; L];
-    let mut y0s = [[0.0; L]; N];
-    let mut failed: [Option<Dopri5Error<F::Error>>; L] = std::array::from_fn(|_| None);
-    let mut alive = *live;
-    for i in 0..L {
-        h[i] = t1[i] - t0[i];
-        for n in 0..N {
-            k[0][n][i] = f0[i][n];
-            y0s[n][i] = y0[i][n];
-        }
-    }
-    let mut yi = [[0.0; L]; N];
-    let mut ts = [0.0; L];
-    let mut d = [[0.0; L]; N];
-    for s in 1..7 {
-        for n in 0..N {
-            for i in 0..L {
-                let mut acc = 0.0;
-                for j in 0..s {
-                    acc += A[s][j] * k[j][n][i];
-                }
-                yi[n][i] = y0s[n][i] + h[i] * acc;
-            }
-        }
-        for i in 0..L {
-            // The last stage is evaluated exactly at t1 (c_6 = c_7 = 1).
-            ts[i] = if s >= 5 { t1[i] } else { t0[i] + C[s] * h[i] };
-        }
-        let ok = f.eval(&ts, &yi, &mut d);
-        k[s] = d;
-        // the common case without branches: every live lane in the domain, finite
-        let mut bad = [false; L];
-        let mut any_bad = false;
-        for i in 0..L {
-            n_fev[i] += alive[i] as u64;
-            let mut finite = true;
-            for n in 0..N {
-                finite &= d[n][i].is_finite();
-            }
-            bad[i] = alive[i] & !(ok[i] & finite);
-            any_bad |= bad[i];
-        }
-        if any_bad {
-            for i in 0..L {
-                if !bad[i] {
-                    continue;
-                }
-                if !ok[i] {
-                    let y: [f64; N] = std::array::from_fn(|n| yi[n][i]);
-                    failed[i] = Some(Dopri5Error::Domain {
-                        t: ts[i],
-                        error: f.domain_error(i, &y),
-                    });
-                } else {
-                    failed[i] = Some(Dopri5Error::NonFiniteDerivative { t: ts[i] });
-                }
-                alive[i] = false;
-            }
-        }
-    }
-    for i in 0..L {
-        if !live[i] || failed[i].is_some() {
-            continue;
-        }
-        // Stage 7 was evaluated at Y_7 = y0 + h Σ a_7j k_j = y1 (FSAL): yi of the last stage.
-        let mut err = [0.0; N];
-        let mut kl = [[0.0; N]; 7];
-        for n in 0..N {
-            let mut acc = 0.0;
-            for j in 0..7 {
-                acc += E[j] * k[j][n][i];
-                kl[j][n] = k[j][n][i];
-            }
-            err[n] = h[i] * acc;
-        }
-        let y1 = std::array::from_fn(|n| yi[n][i]);
-        steps[i] = Step {
-            t0: t0[i],
-            t1: t1[i],
-            h: h[i],
-            y0: y0[i],
-            y1,
-            k: kl,
-            err,
-        };
-    }
-    failed
 }
