@@ -193,16 +193,10 @@ fn locate(mut g: impl FnMut(f64) -> f64, t0: f64, t1: f64, phi0: f64, phi1: f64)
     b
 }
 
-/// The sign of a switching function, 0 where it has none.
-#[inline]
+/// The sign of a switching function, 0 where it has none (|g| <= SWITCH_TOL, or NaN).
+#[inline(always)]
 fn sign(g: f64) -> i8 {
-    if !(g.abs() > SWITCH_TOL) {
-        0
-    } else if g > 0.0 {
-        1
-    } else {
-        -1
-    }
+    (g > SWITCH_TOL) as i8 - (g < -SWITCH_TOL) as i8
 }
 
 /// Integrate one muscle from `initial` = (activation, fiber length) at
@@ -826,15 +820,18 @@ impl<'a, M: Formulation> Run<'a, M> {
     /// functions at its end (the last stage, FSAL).
     fn take(&mut self, st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
         let at = self.attempt.take().unwrap();
-        let mut seg = self.seg.take().unwrap();
+        let seg = self.seg.as_mut().unwrap();
         let (alone, track) = (&self.alone, &mut self.track);
         let (t_out, events, floor) = (self.t_out, self.events, self.floor);
         let mut on_step = |st: &Step<2>| track.on_step(alone, t_out, events, floor, st, g1);
-        let concluded = self.solver.conclude_judged(&mut seg, &at, st, &mut on_step);
+        let concluded = self.solver.conclude_judged(seg, &at, st, &mut on_step);
         match concluded {
-            Ok(None) => self.seg = Some(seg),
+            Ok(None) => {}
             Ok(Some(end)) => self.segment_ended(end),
-            Err(e) => self.fail(e),
+            Err(e) => {
+                self.seg = None;
+                self.fail(e)
+            }
         }
     }
 }
@@ -850,10 +847,17 @@ impl Track {
         st: &Step<2>,
         g1: &[f64; NSWITCH],
     ) -> Control {
+        // the signs at the step's end, and whether any switching function
+        // changed sign over the step (the common case: none did)
+        let s1: [i8; NSWITCH] = std::array::from_fn(|k| sign(g1[k]));
+        let mut crossed = false;
+        for k in 0..NSWITCH {
+            crossed |= (self.signs[k] != 0) & (s1[k] == -self.signs[k]);
+        }
         if events {
             let g_at = |s: f64, y: &[f64; 2]| alone.rates(s, y).1;
             let mut first: Option<(usize, f64, i8)> = None;
-            for k in 0..NSWITCH {
+            for k in (0..NSWITCH).filter(|_| crossed) {
                 let s0 = self.signs[k];
                 if s0 == 0
                     || self
@@ -863,7 +867,7 @@ impl Track {
                 {
                     continue;
                 }
-                if sign(g1[k]) == -s0 {
+                if s1[k] == -s0 {
                     let phi = |tt: f64| s0 as f64 * g_at(tt, &st.dense(tt))[k] + SWITCH_TOL;
                     let phi0 = s0 as f64 * g_at(st.t0, &st.y0)[k] + SWITCH_TOL;
                     if !(phi0 > 0.0) {
@@ -884,10 +888,7 @@ impl Track {
             }
             // accepted: update the signs that are defined at the step's end
             for k in 0..NSWITCH {
-                let s1 = sign(g1[k]);
-                if s1 != 0 {
-                    self.signs[k] = s1;
-                }
+                self.signs[k] = if s1[k] != 0 { s1[k] } else { self.signs[k] };
             }
             if let Some((k, te, s0)) = self.pending {
                 if te == st.t1 {
