@@ -193,10 +193,64 @@ fn locate(mut g: impl FnMut(f64) -> f64, t0: f64, t1: f64, phi0: f64, phi1: f64)
     b
 }
 
-/// The sign of a switching function, 0 where it has none (|g| <= SWITCH_TOL, or NaN).
-#[inline(always)]
-fn sign(g: f64) -> i8 {
-    (g > SWITCH_TOL) as i8 - (g < -SWITCH_TOL) as i8
+/// The signs of the switching functions, one bit each: bit `k` of `pos`
+/// where `g[k] > SWITCH_TOL`, of `neg` where `g[k] < -SWITCH_TOL`, neither
+/// where it has no sign (closer to zero, or NaN).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Signs {
+    pos: u16,
+    neg: u16,
+}
+
+const _: () = assert!(NSWITCH <= 16, "a sign bit per switching function in u16");
+
+impl Signs {
+    /// The signs of `g`.
+    #[inline(always)]
+    fn of(g: &[f64; NSWITCH]) -> Signs {
+        let g = std::array::from_fn(|k| [g[k]]);
+        Signs::of_lanes::<1>(&g)[0]
+    }
+
+    /// The signs of every lane's `g[k][i]` at once.
+    #[inline(always)]
+    fn of_lanes<const L: usize>(g: &[[f64; L]; NSWITCH]) -> [Signs; L] {
+        let (mut pos, mut neg) = ([0u16; L], [0u16; L]);
+        for k in 0..NSWITCH {
+            for i in 0..L {
+                pos[i] |= ((g[k][i] > SWITCH_TOL) as u16) << k;
+                neg[i] |= ((g[k][i] < -SWITCH_TOL) as u16) << k;
+            }
+        }
+        std::array::from_fn(|i| Signs { pos: pos[i], neg: neg[i] })
+    }
+
+    /// The sign of function `k`: 1, -1, or 0 where it has none.
+    #[inline(always)]
+    fn get(self, k: usize) -> i8 {
+        ((self.pos >> k) & 1) as i8 - ((self.neg >> k) & 1) as i8
+    }
+
+    /// Function `k` gets sign `s` (1, -1 or 0).
+    fn set(&mut self, k: usize, s: i8) {
+        let bit = 1u16 << k;
+        self.pos = (self.pos & !bit) | if s > 0 { bit } else { 0 };
+        self.neg = (self.neg & !bit) | if s < 0 { bit } else { 0 };
+    }
+
+    /// Whether a function with a sign here has the opposite one in `new`.
+    #[inline(always)]
+    fn crossed(self, new: Signs) -> bool {
+        (self.pos & new.neg) | (self.neg & new.pos) != 0
+    }
+
+    /// The signs of `new` where it has one, these elsewhere.
+    #[inline(always)]
+    fn update(&mut self, new: Signs) {
+        let defined = new.pos | new.neg;
+        self.pos = (self.pos & !defined) | new.pos;
+        self.neg = (self.neg & !defined) | new.neg;
+    }
 }
 
 /// Integrate one muscle from `initial` = (activation, fiber length) at
@@ -479,11 +533,12 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         }
         let verdicts = verdict_lanes(&rtol, &atol, &beta, &ln_err_old, &ends);
         let g1 = rhs.g;
+        let s1 = Signs::of_lanes(&g1);
         for (i, e) in failed.into_iter().enumerate() {
             if let Some(r) = runs[i].as_mut() {
                 r.solver.stats.n_fev += n_fev[i];
                 let g: [f64; NSWITCH] = std::array::from_fn(|k| g1[k][i]);
-                r.take(e.map_or(Ok((&steps[i], verdicts[i])), Err), &g);
+                r.take(e.map_or(Ok((&steps[i], verdicts[i])), Err), &g, s1[i]);
             }
         }
     }
@@ -599,7 +654,7 @@ impl<M: Formulation> Alone<'_, M> {
 /// What the accepted steps of a run update: the switching functions' signs,
 /// the event being landed on, and the outputs.
 struct Track {
-    signs: [i8; NSWITCH],
+    signs: Signs,
     pending: Option<(usize, f64, i8)>,
     landed: Option<usize>,
     next_out: usize,
@@ -671,7 +726,7 @@ impl<'a, M: Formulation> Run<'a, M> {
             next_knot: 0,
             solver,
             track: Track {
-                signs: [0; NSWITCH],
+                signs: Signs::default(),
                 pending: None,
                 landed: None,
                 next_out: 1,
@@ -742,9 +797,7 @@ impl<'a, M: Formulation> Run<'a, M> {
                 // f(t, y) for the integrator, and the signs at a knot segment's start: one evaluation
                 let (f_start, g_start) = self.alone.rates(self.t, &self.y);
                 if knot_segment_starts {
-                    for k in 0..NSWITCH {
-                        self.track.signs[k] = sign(g_start[k]);
-                    }
+                    self.track.signs = Signs::of(&g_start);
                 }
                 self.track.pending = None;
                 self.track.landed = None;
@@ -818,12 +871,12 @@ impl<'a, M: Formulation> Run<'a, M> {
 
     /// Takes the stages of the attempt in flight; `g1` are the switching
     /// functions at its end (the last stage, FSAL).
-    fn take(&mut self, st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH]) {
+    fn take(&mut self, st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH], s1: Signs) {
         let at = self.attempt.take().unwrap();
         let seg = self.seg.as_mut().unwrap();
         let (alone, track) = (&self.alone, &mut self.track);
         let (t_out, events, floor) = (self.t_out, self.events, self.floor);
-        let mut on_step = |st: &Step<2>| track.on_step(alone, t_out, events, floor, st, g1);
+        let mut on_step = |st: &Step<2>| track.on_step(alone, t_out, events, floor, st, g1, s1);
         let concluded = self.solver.conclude_judged(seg, &at, st, &mut on_step);
         match concluded {
             Ok(None) => {}
@@ -846,19 +899,15 @@ impl Track {
         floor: f64,
         st: &Step<2>,
         g1: &[f64; NSWITCH],
+        s1: Signs,
     ) -> Control {
-        // the signs at the step's end, and whether any switching function
-        // changed sign over the step (the common case: none did)
-        let s1: [i8; NSWITCH] = std::array::from_fn(|k| sign(g1[k]));
-        let mut crossed = false;
-        for k in 0..NSWITCH {
-            crossed |= (self.signs[k] != 0) & (s1[k] == -self.signs[k]);
-        }
         if events {
             let g_at = |s: f64, y: &[f64; 2]| alone.rates(s, y).1;
             let mut first: Option<(usize, f64, i8)> = None;
+            // only where a switching function changed sign over the step (the common case: none did)
+            let crossed = self.signs.crossed(s1);
             for k in (0..NSWITCH).filter(|_| crossed) {
-                let s0 = self.signs[k];
+                let s0 = self.signs.get(k);
                 if s0 == 0
                     || self
                         .pending
@@ -867,7 +916,7 @@ impl Track {
                 {
                     continue;
                 }
-                if s1[k] == -s0 {
+                if s1.get(k) == -s0 {
                     let phi = |tt: f64| s0 as f64 * g_at(tt, &st.dense(tt))[k] + SWITCH_TOL;
                     let phi0 = s0 as f64 * g_at(st.t0, &st.y0)[k] + SWITCH_TOL;
                     if !(phi0 > 0.0) {
@@ -887,12 +936,10 @@ impl Track {
                 }
             }
             // accepted: update the signs that are defined at the step's end
-            for k in 0..NSWITCH {
-                self.signs[k] = if s1[k] != 0 { s1[k] } else { self.signs[k] };
-            }
+            self.signs.update(s1);
             if let Some((k, te, s0)) = self.pending {
                 if te == st.t1 {
-                    self.signs[k] = -s0; // on the kink: from here on, the new side
+                    self.signs.set(k, -s0); // on the kink: from here on, the new side
                     self.landed = Some(k);
                 }
             }
