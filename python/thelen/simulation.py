@@ -14,6 +14,7 @@ number of threads.
 from __future__ import annotations
 
 import math
+from operator import lt as _lt
 from typing import Any, Sequence
 
 import numpy as np
@@ -23,6 +24,7 @@ from ._broadcast import as_float, as_params, broadcast_shape, check_result_size,
 from .errors import EquilibriumError, InputError, SimulationError, ThelenError
 from ._numeric import shown_value
 from .model import Quantities, Rows
+from .params import BaseParams
 from .signal import Signal, _plain, as_signal
 
 __all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4"]
@@ -39,10 +41,17 @@ _SIM_INDEX = {f: {k: i for i, k in enumerate(names)} for f, names in SIM_OUTPUTS
 #: excitation as given and clamps the activation inside the model.
 _EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-math.inf, math.inf)}
 
+#: The same ranges as closed finite intervals: a plain float inside them is
+#: finite and in range (the fast path of a constant; all else is checked by
+#: the general path, with its messages).
+_FMAX = 1.7976931348623157e308
+_FAST_EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-_FMAX, _FMAX)}
+
 _KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}
 _EMPTY = np.zeros(0)
-_NAN1 = np.full(1, np.nan)
-_NAN1.flags.writeable = False
+_F64 = np.dtype(np.float64)
+#: Output times of at most this many are checked in plain Python (cheaper than NumPy's reductions there).
+_SMALL_T = 16
 _STATS_INDEX = {k: i for i, k in enumerate(("n_accepted", "n_rejected", "n_fev", "n_events", "n_segments"))}  # the core's signal::Kind
 _MAX_STEPS = 2**63 - 1
 
@@ -210,9 +219,14 @@ class SimulationResult(Quantities):
 
 
 def _check_t(t: Any) -> np.ndarray:
-    if type(t) is np.ndarray and t.dtype == np.float64 and t.ndim == 1 and t.size >= 2 and t.flags.c_contiguous:
-        # the common case in three operations: increasing with finite ends is finite throughout
-        if (t[1:] > t[:-1]).all() and math.isfinite(t[0]) and math.isfinite(t[-1]):
+    """The output times as a contiguous float64 array: 1-D, at least 2, finite, strictly increasing."""
+    if type(t) is np.ndarray and t.ndim == 1 and t.dtype is _F64 and t.size >= 2 and t.flags.c_contiguous:
+        # the common case: increasing with finite ends is finite throughout
+        if t.size <= _SMALL_T:
+            v = t.tolist()
+            if math.isfinite(v[0]) and math.isfinite(v[-1]) and all(map(_lt, v, v[1:])):
+                return t
+        elif (t[1:] > t[:-1]).all() and math.isfinite(t[0]) and math.isfinite(t[-1]):
             return t
     t = as_float("t", t)
     if t.ndim != 1 or t.size < 2:
@@ -270,15 +284,14 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
 
 
 def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo: float, hi: float | None):
-    """Check a signal (or a plain number: a constant) against the output times and its physical range; pack it for the core."""
+    """Check a signal (or a plain number: a constant) against the output times and its physical range; pack it for the
+    core (a float for a plain number, else the tuple (kind, times, coef, rows, initial) of ``_core.simulate``)."""
     if not isinstance(sig, Signal):
         x = float(sig)
         if not (x >= lo and (hi is None or x <= hi)):
             rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
             raise InputError(f"{name}: values must be {rng}, got {np.float64(x)!r} at index ()", field=name, index=(), value=x, expected=rng)
-        coef = np.zeros(4)
-        coef[0] = x
-        return (0, _EMPTY, coef, 1, coef[:1])
+        return x  # (the core takes a float as a constant signal)
     a, b = sig.span
     if t[0] < a or t[-1] > b:
         raise ValueError(f"{name}: output times [{t[0]!r}, {t[-1]!r}] are outside the signal's span [{a!r}, {b!r}]")
@@ -403,104 +416,103 @@ def simulate(
     ``simulate(trial, rtol=..., outputs=...)`` with a :class:`thelen.io.Trial`
     (from :func:`thelen.io.load_trial`) is ``trial.simulate(...)``.
     """
-    from .io.trial import Trial
+    if not isinstance(params, BaseParams):
+        from .io.trial import Trial
 
-    if isinstance(params, Trial):
-        if t is not None or excitation is not None or mtu_length is not None or initial_activation is not None \
-                or initial_fiber_length is not None:
-            raise TypeError("simulate(trial, ...): the trial holds the times and the inputs; pass only options "
-                            "(rtol, atol, outputs, threads, ...)")
-        return params.simulate(rtol, atol, h_max=h_max, max_steps=max_steps, events=events, threads=threads,
-                               on_failure=on_failure, outputs=outputs)
-    missing = [k for k, v in (("t", t), ("excitation", excitation), ("mtu_length", mtu_length)) if v is None]
-    if missing:
+        if isinstance(params, Trial):
+            if t is not None or excitation is not None or mtu_length is not None or initial_activation is not None \
+                    or initial_fiber_length is not None:
+                raise TypeError("simulate(trial, ...): the trial holds the times and the inputs; pass only options "
+                                "(rtol, atol, outputs, threads, ...)")
+            return params.simulate(rtol, atol, h_max=h_max, max_steps=max_steps, events=events, threads=threads,
+                                   on_failure=on_failure, outputs=outputs)
+    if t is None or excitation is None or mtu_length is None:
+        missing = [k for k, v in (("t", t), ("excitation", excitation), ("mtu_length", mtu_length)) if v is None]
         raise TypeError(f"simulate() missing the argument(s) {', '.join(missing)} (needed with muscle parameters)")
     params = as_params(params)
-    if len(params.shape) > 1:
-        raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {params.shape}")
+    pshape = params._shape
+    formulation = params.FORMULATION
+    if len(pshape) > 1:
+        raise ValueError(f"params: a set of muscles must have fields of shape (N,), got {pshape}")
     t = _check_t(t)
-    u_lo, u_hi = _EXCITATION_RANGE[params.formulation]
-    plain = lambda x: _plain(x) and math.isfinite(x)  # noqa: E731  (a constant: packed directly)
-    exc = excitation if plain(excitation) else as_signal(excitation, t, "excitation", kind="linear")
-    mtu = mtu_length if plain(mtu_length) else as_signal(mtu_length, t, "mtu_length", kind="linear")
-    rows_of = lambda sig: None if type(sig) is not Signal or not sig.n_muscles else sig.coef.shape[0]  # noqa: E731
-    counts = {c for c in (params.shape[0] if params.shape else None, rows_of(exc), rows_of(mtu)) if c is not None}
-    if len(counts) > 1:
-        raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
-    n = counts.pop() if counts else 1
-    single = not params.shape and rows_of(exc) is None and rows_of(mtu) is None
+    u_lo, u_hi = _EXCITATION_RANGE[formulation]
+    # the common case, constant inputs as plain floats in range: packed as they are
+    lo, hi = _FAST_EXCITATION_RANGE[formulation]
+    constants = type(excitation) is float and type(mtu_length) is float and lo <= excitation <= hi \
+        and 1e-300 <= mtu_length <= _FMAX
+    if constants:
+        exc, mtu = excitation, mtu_length
+        n = pshape[0] if pshape else 1
+        single = not pshape
+    else:
+        exc = excitation if _plain_finite(excitation) else as_signal(excitation, t, "excitation", kind="linear")
+        mtu = mtu_length if _plain_finite(mtu_length) else as_signal(mtu_length, t, "mtu_length", kind="linear")
+        counts = {c for c in (pshape[0] if pshape else None, _rows_of(exc), _rows_of(mtu)) if c is not None}
+        if len(counts) > 1:
+            raise ValueError(f"params and signals disagree on the number of muscles: {sorted(counts)}")
+        n = counts.pop() if counts else 1
+        single = not pshape and _rows_of(exc) is None and _rows_of(mtu) is None
     if names is not None and len(names) != n:
         raise ValueError(f"names: {len(names)} names for {n} muscles")
-    rtol, atol, h_max, max_steps, events = check_options(rtol, atol, h_max, max_steps, events)
-    if on_failure not in ("raise", "return"):
-        raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
-    exc_arg = _signal_arg(exc, "excitation", t, n, u_lo, u_hi)
-    mtu_arg = _signal_arg(mtu, "mtu_length", t, n, 1e-300, None)
-
-    def initial(x, name, lo, hi):
-        if x is None:
-            return _NAN1
-        if type(x) is float or (type(x) is int and -(2**1000) < x < 2**1000):  # the common case, without NumPy's checks (errors: below)
-            xf = float(x)
-            if math.isfinite(xf) and xf >= lo and (hi is None or xf <= hi) and not (name == "initial_fiber_length" and xf <= 0):
-                return np.full(1, xf)
-        arr = as_float(name, x)
-        if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
-            raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
-        bad = ~np.isfinite(arr) | (arr < lo) | ((arr > hi) if hi is not None else False)
-        if lo == 0.0 and name == "initial_fiber_length":
-            bad |= arr <= 0
-        if bad.any():
-            i = int(np.argmax(bad.reshape(-1)))
-            rng = f"in [{lo}, {hi}]" if hi is not None else "finite and > 0"
-            raise InputError(
-                f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""),
-                field=name, index=(i,) if arr.ndim else None, value=float(arr.reshape(-1)[i]), expected=rng,
-            )
-        return np.ascontiguousarray(arr.reshape(-1), dtype=np.float64)
-
-    a0 = initial(initial_activation, "initial_activation", u_lo, u_hi)
-    l0 = initial(initial_fiber_length, "initial_fiber_length", 0.0, None)
-    pshape = (n,) if params.shape else ()
-    pcols = param_columns(params, pshape)
-    l_opt = params._values["optimal_fiber_length"]
-    atol_l = np.array([atol * float(l_opt)]) if not pshape else column(np.asarray(atol * l_opt), pshape)
-    all_outputs = SIM_OUTPUTS_OF[params.formulation]
-    if outputs is None:
-        sim_outputs, wanted = _SIM_INDEX[params.formulation], None
+    if type(rtol) is float and atol is None and h_max is None and max_steps == 1_000_000 and type(max_steps) is int \
+            and events is True and 1e-13 <= rtol <= 0.1:
+        atol, h_max = rtol / 100, math.inf  # the default options (as check_options makes them)
     else:
+        rtol, atol, h_max, max_steps, events = check_options(rtol, atol, h_max, max_steps, events)
+    if on_failure != "raise" and on_failure != "return":
+        raise ValueError(f"on_failure must be 'raise' or 'return', got {on_failure!r}")
+    if constants:
+        exc_arg, mtu_arg = exc, mtu
+    else:
+        exc_arg = _signal_arg(exc, "excitation", t, n, u_lo, u_hi)
+        mtu_arg = _signal_arg(mtu, "mtu_length", t, n, 1e-300, None)
+    a0 = _initial(initial_activation, "initial_activation", u_lo, u_hi, n)
+    l0 = _initial(initial_fiber_length, "initial_fiber_length", 0.0, None, n)
+    if pshape:
+        pcols: Any = param_columns(params, (n,))
+        atol_l: Any = column(np.asarray(atol * params._values["optimal_fiber_length"]), (n,))
+    else:
+        pcols, l_opt = _one_muscle(params)
+        atol_l = atol * l_opt
+    if outputs is None:
+        sim_outputs, wanted = _SIM_INDEX[formulation], None
+    else:
+        all_outputs = SIM_OUTPUTS_OF[formulation]
         if isinstance(outputs, str):
             outputs = [outputs]
         unknown = [k for k in outputs if k not in all_outputs]
         if unknown:
-            raise ValueError(f"outputs: {unknown} are not quantities of a {params.formulation} simulation; they are {', '.join(all_outputs)}")
+            raise ValueError(f"outputs: {unknown} are not quantities of a {formulation} simulation; they are {', '.join(all_outputs)}")
         keep = {"activation", "fiber_length", *outputs}
         sim_outputs = {k: i for i, k in enumerate(k for k in all_outputs if k in keep)}
         wanted = [all_outputs.index(k) for k in sim_outputs]
-    check_result_size(len(sim_outputs) * n * t.size, f"simulate ({n} muscles x {t.size} output times)")
-    outs, stats, status = _core.simulate(
-        params.formulation,
-        pcols, n, t, exc_arg, mtu_arg, a0, l0, float(rtol), float(atol), atol_l, h_max, int(max_steps), bool(events), check_threads(threads),
-        wanted,
-    )
     tn = t.size
+    if len(sim_outputs) * n * tn >= 1 << 23:  # (smaller results pass check_result_size at once)
+        check_result_size(len(sim_outputs) * n * tn, f"simulate ({n} muscles x {tn} output times)")
+    outs, stats, status = _core.simulate(
+        formulation, pcols, n, t, exc_arg, mtu_arg, a0, l0, rtol, atol, atol_l, h_max, max_steps, events,
+        None if threads is None else check_threads(threads), wanted,
+    )
     data = Rows(sim_outputs, outs, (tn,) if single else (n, tn))
-    st = np.asarray(stats, dtype=np.int64).reshape(n, 5)
-    stats_d = Rows(_STATS_INDEX, st.T, () if single else (n,))
-    # status: per muscle None, or its error as the core's typed exception
-    # (SimulationError with t for an integration failure; InputError or
-    # EquilibriumError for a failure before the first step, at the start time)
-    status_s = []
-    for e in status:
-        if e is None:
-            status_s.append("success")
-        elif isinstance(e, SimulationError) and e.t is not None:
-            status_s.append(f"integration failed at t = {e.t!r} s: {e.reason}")
-        else:
-            status_s.append(f"failed at the start, t = {float(t[0])!r} s: {e}")
+    stats_d = Rows(_STATS_INDEX, stats, () if single else (n,))
+    # status: None when every muscle succeeded, else per muscle None or its
+    # error as the core's typed exception (SimulationError with t for an
+    # integration failure; InputError or EquilibriumError for a failure
+    # before the first step, at the start time)
+    if status is None:
+        status_s = ["success"] * n
+    else:
+        status_s = []
+        for e in status:
+            if e is None:
+                status_s.append("success")
+            elif isinstance(e, SimulationError) and e.t is not None:
+                status_s.append(f"integration failed at t = {e.t!r} s: {e.reason}")
+            else:
+                status_s.append(f"failed at the start, t = {float(t[0])!r} s: {e}")
     result = SimulationResult(t, data, stats_d, status_s, single, list(names) if names is not None else None,
-                              (params.formulation,) * n)
-    if on_failure == "raise" and not result.success:
+                              (formulation,) * n)
+    if status is not None and on_failure == "raise":
         bad = [(i, s) for i, s in enumerate(status_s) if s != "success"]
         label = lambda i: (names[i] if names is not None else f"muscle {i}") if not single else "the muscle"  # noqa: E731
         lines = "; ".join(f"{label(i)}: {s}" for i, s in bad[:5])
@@ -518,3 +530,57 @@ def simulate(
         err.result = result
         raise err from first
     return result
+
+
+def _plain_finite(x: Any) -> bool:
+    """A Python float or int within the float64 range, finite: a constant, packed as it is."""
+    return _plain(x) and math.isfinite(x)
+
+
+def _rows_of(sig: Any) -> int | None:
+    """The muscle rows of a signal with a muscle axis, else None."""
+    return None if type(sig) is not Signal or not sig.n_muscles else sig.coef.shape[0]
+
+
+def _initial(x: Any, name: str, lo: float, hi: float | None, n: int) -> Any:
+    """An initial state, checked (in [lo, hi], finite; a fiber length > 0), for the core: NaN for
+    None (the default start), a float for a plain number, else a column of 1 or n values."""
+    if x is None:
+        return math.nan
+    if type(x) is float or (type(x) is int and -(2**1000) < x < 2**1000):  # the common case, without NumPy's checks (errors: below)
+        xf = float(x)
+        if math.isfinite(xf) and xf >= lo and (hi is None or xf <= hi) and not (name == "initial_fiber_length" and xf <= 0):
+            return xf
+    arr = as_float(name, x)
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
+        raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
+    bad = ~np.isfinite(arr) | (arr < lo) | ((arr > hi) if hi is not None else False)
+    if lo == 0.0 and name == "initial_fiber_length":
+        bad |= arr <= 0
+    if bad.any():
+        i = int(np.argmax(bad.reshape(-1)))
+        rng = f"in [{lo}, {hi}]" if hi is not None else "finite and > 0"
+        raise InputError(
+            f"{name} must be {rng}, got {arr.reshape(-1)[i]!r}" + (f" at index {i}" if arr.ndim else ""),
+            field=name, index=(i,) if arr.ndim else None, value=float(arr.reshape(-1)[i]), expected=rng,
+        )
+    return np.ascontiguousarray(arr.reshape(-1), dtype=np.float64)
+
+
+_ONE: dict[int, tuple[BaseParams, np.ndarray, float]] = {}
+
+
+def _one_muscle(params: BaseParams) -> tuple[np.ndarray, float]:
+    """One muscle's fields as one (F,) array in the formulation's order, and its optimal fiber
+    length as a float (cached per parameter object: parameters are immutable)."""
+    hit = _ONE.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit[1], hit[2]
+    vals = params._values
+    vec = np.array([float(vals[k]) for k in params.FIELDS])
+    vec.flags.writeable = False
+    l_opt = float(vals["optimal_fiber_length"])
+    if len(_ONE) > 256:
+        _ONE.clear()
+    _ONE[id(params)] = (params, vec, l_opt)
+    return vec, l_opt

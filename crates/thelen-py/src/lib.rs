@@ -10,6 +10,7 @@ use thelen::batch::{self, Column, ParamColumns, StateColumns};
 use thelen::curves;
 use thelen::Formulation;
 
+mod args;
 mod errors;
 mod stepper;
 mod threads;
@@ -69,17 +70,22 @@ fn column<'a>(a: &'a Arr<'_>, name: &str, n: usize) -> PyResult<Column<'a>> {
 
 /// The parameter columns of formulation `M`, each checked to fit `n`.
 fn param_columns<'a, M: Formulation>(params: &'a [Arr<'_>], n: usize) -> PyResult<Vec<Column<'a>>> {
-    if params.len() != M::FIELDS.len() {
+    param_columns_of(M::FIELDS, params, n)
+}
+
+/// The parameter columns of the fields `fields`, each checked to fit `n`.
+fn param_columns_of<'a>(fields: &[&str], params: &'a [Arr<'_>], n: usize) -> PyResult<Vec<Column<'a>>> {
+    if params.len() != fields.len() {
         return Err(PyValueError::new_err(format!(
             "expected {} parameter arrays, got {}",
-            M::FIELDS.len(),
+            fields.len(),
             params.len()
         )));
     }
     params
         .iter()
         .enumerate()
-        .map(|(k, p)| column(p, M::FIELDS[k], n))
+        .map(|(k, p)| column(p, fields[k], n))
         .collect()
 }
 
@@ -442,9 +448,24 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// A signal from Python: (kind, times, coef (rows * pieces * 4, flat), rows, initial (rows)).
-/// kind: 0 constant, 1 continuous (linear), 2 steps, 3 smooth (natural cubic spline).
-type PySignal<'py> = (u8, Arr<'py>, Arr<'py>, usize, Arr<'py>);
+/// A signal from Python: a float (a constant), or (kind, times, coef (rows * pieces * 4, flat),
+/// rows, initial (rows)) with kind 0 constant, 1 continuous (linear), 2 steps, 3 smooth
+/// (natural cubic spline).
+enum PySignal<'py> {
+    Constant([[f64; 4]; 1], [f64; 1]),
+    Packed((u8, Arr<'py>, Arr<'py>, usize, Arr<'py>)),
+}
+
+impl<'a, 'py> FromPyObject<'a, 'py> for PySignal<'py> {
+    type Error = PyErr;
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> Result<Self, Self::Error> {
+        if let Ok(f) = obj.cast::<pyo3::types::PyFloat>() {
+            let x = f.value();
+            return Ok(PySignal::Constant([[x, 0.0, 0.0, 0.0]], [x]));
+        }
+        Ok(PySignal::Packed(obj.extract()?))
+    }
+}
 
 struct SignalData<'a> {
     kind: thelen::signal::Kind,
@@ -456,6 +477,12 @@ struct SignalData<'a> {
 
 fn signal_data<'a>(s: &'a PySignal<'_>, name: &str) -> PyResult<SignalData<'a>> {
     use thelen::signal::Kind;
+    let s = match s {
+        PySignal::Constant(coef, initial) => {
+            return Ok(SignalData { kind: Kind::Constant, times: &[], coef: &coef[..], rows: 1, initial: &initial[..] })
+        }
+        PySignal::Packed(s) => s,
+    };
     let kind = match s.0 {
         0 => Kind::Constant,
         1 => Kind::Continuous,
@@ -516,32 +543,38 @@ impl<'a> SignalData<'a> {
     }
 }
 
+/// What `simulate` returns: the output rows, the stats rows, the statuses (None: all succeeded).
+type SimResult<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>, Option<Vec<Option<Bound<'py, PyAny>>>>);
+
+/// `simulate` of `n` muscles. Lean forms (`args`): `params` one (F,) array
+/// for one muscle's fields, a signal a float for a constant, the initial
+/// state and `atol_fiber_length` a float for one value (NaN: the default
+/// start). Returns (the rows of the chosen outputs, each n * T values; the
+/// stats, rows accepted, rejected, evaluations, events, segments, each n
+/// values (int64); None when every muscle succeeded, else per muscle None or
+/// its typed error).
 #[pyfunction]
 #[pyo3(signature = (formulation, params, n, t_out, excitation, mtu_length, initial_activation, initial_fiber_length, rtol, atol_activation, atol_fiber_length, h_max, max_steps, events, threads=None, outputs=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
     formulation: &str,
-    params: Vec<Arr<'py>>,
+    params: args::Params<'py>,
     n: usize,
     t_out: Arr<'py>,
     excitation: PySignal<'py>,
     mtu_length: PySignal<'py>,
-    initial_activation: Arr<'py>,
-    initial_fiber_length: Arr<'py>,
+    initial_activation: args::Value<'py>,
+    initial_fiber_length: args::Value<'py>,
     rtol: f64,
     atol_activation: f64,
-    atol_fiber_length: Arr<'py>,
+    atol_fiber_length: args::Value<'py>,
     h_max: f64,
     max_steps: u64,
     events: bool,
     threads: Option<usize>,
     outputs: Option<Vec<usize>>,
-) -> PyResult<(
-    Bound<'py, PyArray2<f64>>,
-    Vec<[u64; 5]>,
-    Vec<Option<Bound<'py, PyAny>>>,
-)> {
+) -> PyResult<SimResult<'py>> {
     let t = slice(&t_out, "t")?;
     let exc = signal_data(&excitation, "excitation")?;
     let mtu = signal_data(&mtu_length, "mtu_length")?;
@@ -553,11 +586,11 @@ fn simulate<'py>(
             )));
         }
     }
-    let a0 = column(&initial_activation, "initial_activation", n)?;
-    let l0 = column(&initial_fiber_length, "initial_fiber_length", n)?;
-    let atol_l = column(&atol_fiber_length, "atol", n)?;
+    let a0 = initial_activation.column("initial_activation", n)?;
+    let l0 = initial_fiber_length.column("initial_fiber_length", n)?;
+    let atol_l = atol_fiber_length.column("atol", n)?;
     with_formulation!(formulation, M => {
-        let cols = param_columns::<M>(&params, n)?;
+        let cols = params.columns(M::FIELDS, n)?;
         let pc = ParamColumns(&cols);
         let mut cache = None;
         let jobs: Vec<batch::Job<M>> = (0..n)
@@ -581,27 +614,38 @@ fn simulate<'py>(
         if let Some(&q) = wanted.iter().find(|&&q| q >= nq) {
             return Err(PyValueError::new_err(format!("outputs: index {q} is not below {nq}")));
         }
-        let out = empty(py, wanted.len(), n * nt)?;
+        let per_row = n.checked_mul(nt).ok_or_else(|| pyo3::exceptions::PyMemoryError::new_err("simulate: result too large"))?;
         // 10 muscle-seconds or more (~3 ms of work and up): interruptible (the
         // helper thread costs ~0.1-0.5 ms; a shorter call ends before Ctrl-C matters)
         let span = if nt > 0 { t[nt - 1] - t[0] } else { 0.0 };
         let long = n as f64 * span >= 10.0;
-        let results = {
-            let mut v = out.readwrite();
-            let mut rows = rows_of(&mut v, n * nt);
-            run(py, threads, (long, batch::simulate_is_serial(n)), |c| batch::simulate_some::<M>(&jobs, t, &wanted, &mut rows, c))?
-        };
-        let stats = results
-            .iter()
-            .map(|(s, _)| [s.n_accepted, s.n_rejected, s.n_fev, s.n_events, s.n_segments])
-            .collect();
+        let (out, results) = args::fresh::<f64, 2, _>(py, [wanted.len(), per_row], |all| {
+            let mut rows: Vec<&mut [f64]> =
+                if per_row == 0 { (0..wanted.len()).map(|_| &mut [][..]).collect() } else { all.chunks_mut(per_row).collect() };
+            run(py, threads, (long, batch::simulate_is_serial(n)), |c| batch::simulate_some::<M>(&jobs, t, &wanted, &mut rows, c))
+        })?;
+        let results = results?;
+        // rows of n values (the counts stay far below 2**63)
+        let (stats_out, ()) = args::fresh::<i64, 2, _>(py, [5, n], |st| {
+            for (i, (s, _)) in results.iter().enumerate() {
+                for (k, v) in [s.n_accepted, s.n_rejected, s.n_fev, s.n_events, s.n_segments].into_iter().enumerate() {
+                    st[k * n + i] = v as i64;
+                }
+            }
+        })?;
         // per muscle: None, or its error as the typed exception (index: the muscle)
-        let status = results
-            .into_iter()
-            .enumerate()
-            .map(|(i, (_, r))| r.err().map(|e| error_object(py, Some(i), &e, "")).transpose())
-            .collect::<PyResult<_>>()?;
-        Ok((out, stats, status))
+        let status = if results.iter().all(|(_, r)| r.is_ok()) {
+            None
+        } else {
+            Some(
+                results
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, (_, r))| r.err().map(|e| error_object(py, Some(i), &e, "")).transpose())
+                    .collect::<PyResult<_>>()?,
+            )
+        };
+        Ok((out, stats_out, status))
     })
 }
 
