@@ -12,7 +12,9 @@ Run (from the repository root, after ``make setup``)::
     ``Signal.cubic`` itself (the spline now solved in Rust).
 (2) small calls: a trivial ``simulate`` (one muscle, constants, 2 output
     times), a scalar ``evaluate``, ``threads=1`` against the default, each
-    beside ``np.empty(1)`` (the cost of the cheapest NumPy call, as a unit).
+    beside ``np.empty(1)`` (the cost of the cheapest NumPy call, as a unit);
+    then the trivial ``simulate``'s core call alone, its arguments packed as
+    ``simulate`` packs them, and the Python checks and result objects around it.
 (3) ``thelen.Muscles.step``: one muscle stepped at 1 ms (its overhead per
     call over the core's work, and the time per call), and the 92 gait2392
     muscles stepped at 1 ms for 1 s against ``simulate`` of the same
@@ -87,9 +89,18 @@ def part2(args):
         ("scalar evaluate (target <= 2 us)", lambda: thelen.evaluate(SOLEUS, 0.5, 0.05, 0.3, 0.8)),
         ("scalar evaluate, opensim4", lambda: thelen.evaluate(S4, 0.5, 0.05, 0.3, 0.8)),
     ]
+    times = {}
     for name, fn in cases:
-        x = best(fn, args.repeat, 5_000)
+        x = times[name] = best(fn, args.repeat, 5_000)
         print(f"{name:40s} {x * 1e6:8.2f} us  ({x / unit:5.1f} x np.empty(1) = {unit * 1e6:.2f} us)")
+    # where the trivial simulate's time goes: the core call alone, its arguments packed as
+    # simulate packs them (one muscle's fields as one array, floats), and the Python around it
+    pv, l_opt = simulation._one_muscle(SOLEUS)
+    core = best(lambda: thelen._core.simulate("opensim2", pv, 1, t, 0.5, 0.3, np.nan, np.nan, 1e-8, 1e-10, 1e-10 * l_opt,
+                                              np.inf, 1_000_000, True, None, None), args.repeat, 5_000)
+    total = times["trivial simulate (target <= 8 us)"]
+    print(f"{'trivial simulate: the core call alone':40s} {core * 1e6:8.2f} us  (integration and packing in Rust; "
+          f"{(total - core) * 1e6:.2f} us of Python checks and result objects)")
 
 
 S4 = thelen.MuscleParams4(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,

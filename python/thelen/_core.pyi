@@ -93,24 +93,28 @@ def force_velocity_inverse(
 
 def simulate(
     formulation: str,
-    params: Sequence[_Array],
+    params: _Array | Sequence[_Array],
     n: int,
     t_out: _Array,
-    excitation: _Signal,
-    mtu_length: _Signal,
-    initial_activation: _Array,
-    initial_fiber_length: _Array,
+    excitation: float | _Signal,
+    mtu_length: float | _Signal,
+    initial_activation: float | _Array,
+    initial_fiber_length: float | _Array,
     rtol: float,
     atol_activation: float,
-    atol_fiber_length: _Array,
+    atol_fiber_length: float | _Array,
     h_max: float,
     max_steps: int,
     events: bool,
     threads: Optional[int] = None,
     outputs: Optional[Sequence[int]] = None,
-) -> tuple[_Array, list[list[int]], list[Optional[ThelenError]]]:
-    """Integrate ``n`` muscles: (rows of the chosen SIM_OUTPUTS, each n * len(t_out) values; per muscle
-    [accepted, rejected, evaluations, events, segments]; per muscle None or its typed error)."""
+) -> tuple[_Array, NDArray[np.int64], Optional[list[Optional[ThelenError]]]]:
+    """Integrate ``n`` muscles. Lean forms: ``params`` one (F,) array of one muscle's fields (shared by
+    all) or one column per field; a float for a constant signal; a float for an initial state or
+    ``atol_fiber_length`` shared by all (NaN initial state: the default start). Returns (rows of the
+    chosen SIM_OUTPUTS, each n * len(t_out) values; the stats, int64 rows accepted, rejected,
+    evaluations, events, segments, each n values; None when every muscle succeeded, else per muscle
+    None or its typed error)."""
 
 def equilibrium(
     formulation: str,

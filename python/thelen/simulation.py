@@ -429,7 +429,8 @@ def simulate(
     if t is None or excitation is None or mtu_length is None:
         missing = [k for k, v in (("t", t), ("excitation", excitation), ("mtu_length", mtu_length)) if v is None]
         raise TypeError(f"simulate() missing the argument(s) {', '.join(missing)} (needed with muscle parameters)")
-    params = as_params(params)
+    if not isinstance(params, BaseParams):
+        params = as_params(params)
     pshape = params._shape
     formulation = params.FORMULATION
     if len(pshape) > 1:
