@@ -20,7 +20,9 @@ Run (from the repository root, after ``make setup``)::
     muscles stepped at 1 ms for 1 s against ``simulate`` of the same
     piecewise-linear inputs (the lockstep batch) on the same cores.
 
-Every time is the minimum of ``--repeat`` runs (the machine is shared).
+Every time is the minimum of ``--repeat`` runs (the machine is shared); in
+(2) of 20 x ``--repeat`` runs of 250 calls each (a few ms), so that the
+minimum is one that the machine's other work did not interrupt.
 Nothing here asserts a timing; the work bounds are in tests/test_knots.py
 and tests/test_muscles.py.
 """
@@ -82,7 +84,7 @@ def part1(args):
 def part2(args):
     print("\n=== (2) small calls ===")
     t = np.array([0.0, 1e-3])
-    unit = best(lambda: np.empty(1), args.repeat, 20_000)
+    unit = best(lambda: np.empty(1), 20 * args.repeat, 1_000)
     cases = [
         ("trivial simulate (target <= 8 us)", lambda: thelen.simulate(SOLEUS, t, 0.5, 0.3)),
         ("trivial simulate, threads=1", lambda: thelen.simulate(SOLEUS, t, 0.5, 0.3, threads=1)),
@@ -91,13 +93,13 @@ def part2(args):
     ]
     times = {}
     for name, fn in cases:
-        x = times[name] = best(fn, args.repeat, 5_000)
+        x = times[name] = best(fn, 20 * args.repeat, 250)
         print(f"{name:40s} {x * 1e6:8.2f} us  ({x / unit:5.1f} x np.empty(1) = {unit * 1e6:.2f} us)")
     # where the trivial simulate's time goes: the core call alone, its arguments packed as
     # simulate packs them (one muscle's fields as one array, floats), and the Python around it
     pv, l_opt = simulation._one_muscle(SOLEUS)
     core = best(lambda: thelen._core.simulate("opensim2", pv, 1, t, 0.5, 0.3, np.nan, np.nan, 1e-8, 1e-10, 1e-10 * l_opt,
-                                              np.inf, 1_000_000, True, None, None), args.repeat, 5_000)
+                                              np.inf, 1_000_000, True, None, None), 20 * args.repeat, 250)
     total = times["trivial simulate (target <= 8 us)"]
     print(f"{'trivial simulate: the core call alone':40s} {core * 1e6:8.2f} us  (integration and packing in Rust; "
           f"{(total - core) * 1e6:.2f} us of Python checks and result objects)")
