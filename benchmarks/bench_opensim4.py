@@ -206,7 +206,8 @@ def part3(args):
         tm, r = best_of(lambda rt=rt: thelen.simulate(params, t_out, exc, lmt, rtol=rt, on_failure="return"), args.repeat)
         ok = sum(s == "success" for s in r.status)
         print(f"rtol {rt:g}: {fmt(tm)} for {n} muscles ({ok} succeeded, {int(r.stats['n_fev'].sum())} evaluations) "
-              f"(target < 20 ms: {'met' if tm < 0.02 else 'MISSED'})")
+              f"(target < 20 ms: {'met' if tm < 0.02 else 'MISSED'}; at rtol 1e-6 on all cores < 5 ms: "
+              f"{('met' if tm < 0.005 else 'MISSED') if rt == 1e-6 else '-'})")
 
 
 def main() -> None:

@@ -515,7 +515,7 @@ def main() -> None:
     ap.add_argument("--n-batch", type=int, default=1000)
     ap.add_argument("--n-batch-osim", type=int, default=12)
     ap.add_argument("--osim-batch-repeat", type=int, default=2)
-    ap.add_argument("--batch-rtols", default="1e-6,1e-7,5e-8,2e-8,1e-8")
+    ap.add_argument("--batch-rtols", default="1e-6,1e-7,5e-8,4e-8,3e-8,2e-8,1e-8")
     ap.add_argument("--thelen4x", action="store_true", help="also time OpenSim's 4.x Thelen2003Muscle in (1)")
     ap.add_argument("--seed", type=int, default=2392)
     args = ap.parse_args()
