@@ -305,7 +305,7 @@ pub const LANES: usize = 8;
 /// adaptive steps, segments and events (a `Run` per muscle, on
 /// [`Dopri5::propose`] / [`Dopri5::conclude`]), and the stages of their step
 /// attempts are evaluated together by [`step_lanes`] on
-/// [`MuscleLanes::rates`], which the compiler vectorizes. A muscle that ends
+/// [`crate::lanes::MuscleLanes::rates`], which the compiler vectorizes. A muscle that ends
 /// makes room for the next job. A lane's arithmetic does not depend on the
 /// other lanes: every muscle gets the same bits as alone ([`simulate`]).
 pub fn simulate_many<M: Formulation, F: FnMut(usize, Solution)>(jobs: &[Job<M>], t_out: &[f64], emit: F) {

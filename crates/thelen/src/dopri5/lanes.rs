@@ -50,7 +50,7 @@ pub fn verdict_lanes<const N: usize, const L: usize>(
     std::array::from_fn(|i| Verdict { err: err[i], ln_err: ln_err[i], fac: fac[i] })
 }
 
-/// [`Dopri5::step`] for `L` independent problems at once, the stages of
+/// [`super::Dopri5::step`] for `L` independent problems at once, the stages of
 /// each computed with the same operations in the same order (so each gets
 /// the same bits as from `step`), written into `steps[i]` for every `live`
 /// lane, and into `ends`. A lane whose state leaves the domain of `f`, or whose derivative
