@@ -267,6 +267,65 @@ pub fn simulate_is_serial(n: usize) -> bool {
     n <= SERIAL_MUSCLES
 }
 
+/// The threads of the current pool that integrate `n` muscles, each its own
+/// lockstep lanes (1: on the calling thread, the pool unused): no more than
+/// there are lane-fulls of muscles.
+pub(crate) fn lane_threads(n: usize) -> usize {
+    let threads = rayon::current_num_threads().max(1);
+    if threads == 1 || simulate_is_serial(n) {
+        1
+    } else {
+        threads.min(n.div_ceil(simulate::LANES))
+    }
+}
+
+/// Whether the quantities `wanted` (indices into `sim_outputs()`) are all
+/// states, inputs or `Formulation::LIGHT` outputs (then `output_row` may
+/// compute them by `Formulation::evaluate_light`).
+pub(crate) fn light_outputs<M: Formulation>(wanted: &[usize]) -> bool {
+    let ns = SIM_STATES_AND_INPUTS.len();
+    wanted.iter().all(|&q| q < ns || M::LIGHT.contains(&M::OUTPUTS[q - ns]))
+}
+
+/// Every quantity of one output time `t` (`sim_outputs()` order) into
+/// `vals`: the reported state of the integrated `y` = (activation, fiber
+/// length), the `inputs` (excitation, muscle-tendon length and speed), then
+/// the outputs (by `Formulation::evaluate_light` when `light`). NaN states
+/// (or `ended`: the results ended earlier) give NaN states and outputs; a
+/// state outside the model's domain gives NaN and the error.
+#[inline(always)]
+pub(crate) fn output_row<M: Formulation>(
+    m: &M,
+    light: bool,
+    t: f64,
+    y: [f64; 2],
+    inputs: [f64; 3],
+    ended: bool,
+    vals: &mut [f64; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()],
+) -> Option<ThelenError> {
+    let (ns, nq) = (SIM_STATES_AND_INPUTS.len(), M::OUTPUTS.len());
+    let [u, lmt, vmt] = inputs;
+    let [a, lm] = m.reported_state(y);
+    let ended = ended || a.is_nan() || lm.is_nan();
+    let mut failure = None;
+    if !ended {
+        let r = if light {
+            m.evaluate_light(a, lm, lmt, u, vmt, &mut vals[ns..])
+        } else {
+            m.evaluate_integrated(a, lm, lmt, u, vmt, &mut vals[ns..])
+        };
+        if let Err(e) = r {
+            failure = Some(ThelenError::Integration { t, reason: format!("the state left the model's domain: {e}"), cause: Some(Box::new(e)) });
+        }
+    }
+    let (a, lm) = if ended || failure.is_some() { (f64::NAN, f64::NAN) } else { (a, lm) };
+    if a.is_nan() {
+        vals[ns..ns + nq].fill(f64::NAN);
+    }
+    vals[..ns].copy_from_slice(&[a, lm, u, lmt, vmt]);
+    failure
+}
+
 /// Simulate every job over `t_out` (each its own adaptive solve, in
 /// parallel), writing `out[q][i * T + j]` for quantity `sim_outputs()[q]`,
 /// muscle `i`, time `j`. Returns each muscle's stats and status.
@@ -294,67 +353,33 @@ pub fn simulate_some<M: Formulation>(
     out: &mut [&mut [f64]],
     cancel: &Cancel,
 ) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
-    simulate_some_from(jobs, t_out, 0, wanted, out, cancel, false)
-}
-
-/// [`simulate_some`] that computes and writes the outputs from output time
-/// `first` on only (those before are left as they are): a continuation
-/// (`stepper`) that knows the states at its start already. `serial`: all on
-/// the calling thread, whatever the pool (a caller that asked for one thread).
-pub fn simulate_some_from<M: Formulation>(
-    jobs: &[Job<M>],
-    t_out: &[f64],
-    first: usize,
-    wanted: &[usize],
-    out: &mut [&mut [f64]],
-    cancel: &Cancel,
-    serial: bool,
-) -> Vec<(simulate::Stats, Result<(), ThelenError>)> {
     let nt = t_out.len();
     let nq = M::OUTPUTS.len();
     let ns = SIM_STATES_AND_INPUTS.len();
     assert!(out.len() == wanted.len() && wanted.iter().all(|&q| q < ns + nq));
     assert!(out.iter().all(|o| o.len() == jobs.len() * nt));
-    let light = wanted.iter().all(|&q| q < ns || M::LIGHT.contains(&M::OUTPUTS[q - ns]));
+    let light = light_outputs::<M>(wanted);
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
     // the states of muscle i at the output times, then every output quantity;
     // an output state outside the model's domain ends the results there (the error)
     let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> Option<ThelenError> {
         let ptrs = &ptrs;
-        let write = |k: usize, j: usize, v: f64| {
-            // SAFETY: row i belongs to this task only.
-            unsafe { *ptrs[k].0.add(i * nt + j) = v };
-        };
         let exc = &job.inputs.excitation;
         let mtu = &job.inputs.mtu_length;
-        let m = &job.muscle;
         let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
-        for j in first..nt {
+        for j in 0..nt {
             let t = t_out[j];
-            let [a, lm] = m.reported_state([sol.activation[j], sol.fiber_length[j]]);
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
             let (u, _) = exc.at_sorted(t, &mut cu);
             let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
-            let ended = failure.is_some() || a.is_nan() || lm.is_nan();
-            if !ended {
-                let r = if light {
-                    m.evaluate_light(a, lm, lmt, u, vmt, &mut vals[ns..])
-                } else {
-                    m.evaluate_integrated(a, lm, lmt, u, vmt, &mut vals[ns..])
-                };
-                if let Err(e) = r {
-                    failure = Some(ThelenError::Integration { t, reason: format!("the state left the model's domain: {e}"), cause: Some(Box::new(e)) });
-                }
-            }
-            let (a, lm) = if ended || failure.is_some() { (f64::NAN, f64::NAN) } else { (a, lm) };
-            if a.is_nan() {
-                vals[ns..ns + nq].fill(f64::NAN);
-            }
-            vals[..ns].copy_from_slice(&[a, lm, u, lmt, vmt]);
+            let y = [sol.activation[j], sol.fiber_length[j]];
+            let f = output_row(&job.muscle, light, t, y, [u, lmt, vmt], failure.is_some(), &mut vals);
+            failure = failure.or(f);
             for (k, &q) in wanted.iter().enumerate() {
-                write(k, j, vals[q]);
+                // SAFETY: row i belongs to this task only.
+                unsafe { *ptrs[k].0.add(i * nt + j) = vals[q] };
             }
         }
         failure
@@ -379,12 +404,10 @@ pub fn simulate_some_from<M: Formulation>(
         done
     };
     let n = jobs.len();
-    let threads = rayon::current_num_threads().max(1);
-    let parts: Vec<Vec<_>> = if serial || threads == 1 || simulate_is_serial(n) {
+    let parts: Vec<Vec<_>> = match lane_threads(n) {
         // on the calling thread, without waking the thread pool
-        vec![run_thread()]
-    } else {
-        (0..threads.min(n.div_ceil(simulate::LANES))).into_par_iter().map(|_| run_thread()).collect()
+        1 => vec![run_thread()],
+        k => (0..k).into_par_iter().map(|_| run_thread()).collect(),
     };
     let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> =
         (0..n).map(|_| (simulate::Stats::default(), Err(ThelenError::Interrupted))).collect();

@@ -118,6 +118,13 @@ pub struct Solution {
     pub status: Result<(), ThelenError>,
 }
 
+impl Solution {
+    /// No output times (nothing allocated).
+    fn empty() -> Self {
+        Solution { activation: Vec::new(), fiber_length: Vec::new(), stats: Stats::default(), status: Ok(()) }
+    }
+}
+
 /// The inputs of one muscle.
 #[derive(Clone, Copy, Debug)]
 pub struct Inputs<'a> {
@@ -345,6 +352,13 @@ pub trait JobSource<'a, M: Formulation> {
     fn next(&mut self) -> Option<(usize, Result<Job<'a, M>, ThelenError>)>;
     /// The next muscle's index, unprepared (after a cancel: it is emitted as interrupted).
     fn skip(&mut self) -> Option<usize>;
+    /// Storage for the next muscle's [`Solution::activation`] and
+    /// [`Solution::fiber_length`] (any length: it is resized), e.g. those
+    /// of an emitted solution given back, so that a caller of many short
+    /// simulations allocates nothing; new by default.
+    fn storage(&mut self) -> [Vec<f64>; 2] {
+        Default::default()
+    }
 }
 
 /// The jobs of a slice, in order.
@@ -430,6 +444,7 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
     cancel: &Cancel,
     mut emit: F,
 ) {
+    // each lane's run (idle once emitted: its storage kept for the lane's next muscle)
     let mut runs: [Option<Run<M>>; L] = std::array::from_fn(|_| None);
     let mut ml = M::Lanes::<L>::default();
     let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
@@ -451,8 +466,8 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
     loop {
         if cancelled(cancel) {
             // every muscle not finished ends here, interrupted (its states so far are kept)
-            for run in runs.iter_mut().filter_map(Option::take) {
-                let mut sol = run.track.sol;
+            for run in runs.iter_mut().flatten().filter(|r| !r.idle) {
+                let mut sol = std::mem::replace(&mut run.track.sol, Solution::empty());
                 sol.status = Err(ThelenError::Interrupted);
                 emit(run.job, sol);
             }
@@ -465,7 +480,7 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         let mut any = false;
         for i in 0..L {
             loop {
-                if runs[i].is_none() {
+                if !busy(&runs[i]) {
                     let next = if drained { None } else { jobs.next() };
                     let Some((k, job)) = next else {
                         // idle: a harmless state (normal numbers throughout)
@@ -483,7 +498,11 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
                         }
                     };
                     ml.set(i, &m);
-                    runs[i] = Some(Run::new(k, m, inputs, t_out, initial, opts));
+                    let storage = jobs.storage();
+                    match &mut runs[i] {
+                        Some(run) => run.restart(k, m, inputs, t_out, initial, opts, storage),
+                        slot => *slot = Some(Run::new(k, m, inputs, t_out, initial, opts, storage)),
+                    }
                 }
                 let run = runs[i].as_mut().unwrap();
                 if run.next_attempt() {
@@ -495,8 +514,11 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
                     any = true;
                     break;
                 }
-                let run = runs[i].take().unwrap();
-                emit(run.job, run.track.sol);
+                // the solution taken out of the run in place (a run is large: not moved)
+                let run = runs[i].as_mut().unwrap();
+                let sol = std::mem::replace(&mut run.track.sol, Solution::empty());
+                run.idle = true;
+                emit(run.job, sol);
             }
         }
         if !any {
@@ -508,12 +530,12 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         let (mut y0, mut f0) = ([[0.0; 2]; L], [[0.0; 2]; L]);
         for i in 0..L {
             match &runs[i] {
-                Some(r) => {
+                Some(r) if !r.idle => {
                     let (seg, at) = (r.seg.as_ref().unwrap(), r.attempt.as_ref().unwrap());
                     live[i] = true;
                     (t0[i], t1[i], y0[i], f0[i]) = (at.t0, at.t1, seg.y, seg.f0);
                 }
-                None => {
+                _ => {
                     let (y, _) = ml.benign_state(i);
                     (t0[i], t1[i], y0[i], f0[i]) = (0.0, 1e-3, y, [0.0; 2]);
                 }
@@ -531,7 +553,7 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         // the error test and the step-size controller of every lane at once
         let (mut rtol, mut atol, mut beta, mut ln_err_old) = ([1.0; L], [[1.0; L]; 2], [0.0; L], [0.0; L]);
         for i in 0..L {
-            if let Some(r) = &runs[i] {
+            if let Some(r) = runs[i].as_ref().filter(|r| !r.idle) {
                 (rtol[i], beta[i]) = (r.solver.rtol, r.solver.beta);
                 (atol[0][i], atol[1][i]) = (r.solver.atol[0], r.solver.atol[1]);
                 ln_err_old[i] = r.seg.as_ref().unwrap().ln_err_old();
@@ -541,13 +563,19 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         let g1 = rhs.g;
         let s1 = Signs::of_lanes(&g1);
         for (i, e) in failed.into_iter().enumerate() {
-            if let Some(r) = runs[i].as_mut() {
+            if let Some(r) = runs[i].as_mut().filter(|r| !r.idle) {
                 r.solver.stats.n_fev += n_fev[i];
                 let g: [f64; NSWITCH] = std::array::from_fn(|k| g1[k][i]);
                 r.take(e.map_or(Ok((&steps[i], verdicts[i])), Err), &g, s1[i]);
             }
         }
     }
+}
+
+/// Whether a lane's run has a muscle in it (not emitted yet).
+#[inline(always)]
+fn busy<M: Formulation>(slot: &Option<Run<'_, M>>) -> bool {
+    slot.as_ref().is_some_and(|r| !r.idle)
 }
 
 /// The stages' right-hand side: every lane's inputs, then [`MuscleLanes::rates`].
@@ -610,9 +638,11 @@ struct Run<'a, M: Formulation> {
     max_steps: u64,
     /// The fiber-length floor (`Formulation::fiber_floor`).
     floor: f64,
-    /// Segment ends: every knot strictly inside (t_start, t_end), then t_end.
+    /// Segment ends: every knot strictly inside (t_start, t_end), then
+    /// `t_end` (kept apart: no knot inside, nothing allocated).
     knots: Vec<f64>,
-    /// The first of `knots` that may lie after `t`.
+    t_end: f64,
+    /// The first segment end (index into `knots`, then `t_end`) that may lie after `t`.
     next_knot: usize,
     solver: Dopri5<2>,
     track: Track,
@@ -628,6 +658,8 @@ struct Run<'a, M: Formulation> {
     seg: Option<Segment<2>>,
     attempt: Option<Attempt>,
     done: bool,
+    /// Emitted: no muscle is in it (its storage waits for the next, `Run::restart`).
+    idle: bool,
 }
 
 /// One muscle evaluated alone, outside the lockstep stages (segment starts,
@@ -675,70 +707,28 @@ impl<'a, M: Formulation> Run<'a, M> {
         t_out: &'a [f64],
         initial: [f64; 2],
         opts: Options,
+        storage: [Vec<f64>; 2],
     ) -> Self {
-        let n_out = t_out.len();
-        let mut sol = Solution {
-            activation: vec![f64::NAN; n_out],
-            fiber_length: vec![f64::NAN; n_out],
-            stats: Stats::default(),
-            status: Ok(()),
-        };
-        let mut alone = Alone::<M> {
-            m: M::Lanes::<1>::default(),
-            u: PieceLanes::default(),
-            l: PieceLanes::default(),
-        };
-        alone.m.set(0, &m);
-        let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
-        solver.h_max = opts.h_max;
-        solver.max_steps = opts.max_steps;
-        solver.h_init = opts.h_init;
-        let mut knots = Vec::new();
-        let (mut t, mut done) = (f64::NAN, true);
-        // a fiber started below its floor starts at it (it would rest there
-        // while shortening, and the same forces act on it: the floor is the
-        // opensim2 muscle width, or opensim4's clamped l_min)
-        let floor = m.fiber_floor();
-        let initial = if floor > 0.0 && initial[1] < floor { [initial[0], floor] } else { initial };
-        if n_out > 0 {
-            let (t_start, t_end) = (t_out[0], t_out[n_out - 1]);
-            sol.activation[0] = initial[0];
-            sol.fiber_length[0] = initial[1];
-            knots = inputs
-                .excitation
-                .step_ends()
-                .iter()
-                .chain(inputs.mtu_length.step_ends().iter())
-                .copied()
-                .filter(|&t| t > t_start && t < t_end)
-                .collect();
-            knots.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            knots.dedup();
-            knots.push(t_end);
-            t = t_start;
-            done = false;
-        }
-        Run {
+        let mut run = Run {
             job,
-            alone,
+            alone: Alone::<M> {
+                m: M::Lanes::<1>::default(),
+                u: PieceLanes::default(),
+                l: PieceLanes::default(),
+            },
             pieces_changed: false,
             exc: inputs.excitation,
             mtu: inputs.mtu_length,
             t_out,
             events: opts.events,
             max_steps: opts.max_steps,
-            floor: m.fiber_floor(),
-            knots,
+            floor: 0.0,
+            knots: Vec::new(),
+            t_end: f64::NAN,
             next_knot: 0,
-            solver,
-            track: Track {
-                signs: Signs::default(),
-                pending: None,
-                landed: None,
-                next_out: 1,
-                sol,
-            },
-            t,
+            solver: Dopri5::<2>::with_atol(opts.rtol, opts.atol),
+            track: Track { signs: Signs::default(), pending: None, landed: None, next_out: 1, sol: Solution::empty() },
+            t: f64::NAN,
             y: initial,
             h_next: 0.0,
             in_knot_segment: false,
@@ -747,7 +737,94 @@ impl<'a, M: Formulation> Run<'a, M> {
             kl: 0,
             seg: None,
             attempt: None,
-            done,
+            done: true,
+            idle: false,
+        };
+        run.restart(job, m, inputs, t_out, initial, opts, storage);
+        run
+    }
+
+    /// This run starts `job` afresh, in place: what [`Run::new`] makes, with
+    /// the storage of its knots reused (a run is large: a new one would be
+    /// made aside and copied in) and the solution's from `storage`.
+    fn restart(
+        &mut self,
+        job: usize,
+        m: M,
+        inputs: Inputs<'a>,
+        t_out: &'a [f64],
+        initial: [f64; 2],
+        opts: Options,
+        [mut activation, mut fiber_length]: [Vec<f64>; 2],
+    ) {
+        let n_out = t_out.len();
+        for v in [&mut activation, &mut fiber_length] {
+            v.clear();
+            v.resize(n_out, f64::NAN);
+        }
+        let mut sol = Solution { activation, fiber_length, stats: Stats::default(), status: Ok(()) };
+        self.alone.m.set(0, &m);
+        let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
+        solver.h_max = opts.h_max;
+        solver.max_steps = opts.max_steps;
+        solver.h_init = opts.h_init;
+        self.knots.clear();
+        let (mut t, mut t_end, mut done) = (f64::NAN, f64::NAN, true);
+        // a fiber started below its floor starts at it (it would rest there
+        // while shortening, and the same forces act on it: the floor is the
+        // opensim2 muscle width, or opensim4's clamped l_min)
+        let floor = m.fiber_floor();
+        let initial = if floor > 0.0 && initial[1] < floor { [initial[0], floor] } else { initial };
+        if n_out > 0 {
+            let t_start = t_out[0];
+            t_end = t_out[n_out - 1];
+            sol.activation[0] = initial[0];
+            sol.fiber_length[0] = initial[1];
+            self.knots.extend(
+                inputs
+                    .excitation
+                    .step_ends()
+                    .iter()
+                    .chain(inputs.mtu_length.step_ends().iter())
+                    .copied()
+                    .filter(|&t| t > t_start && t < t_end),
+            );
+            self.knots.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            self.knots.dedup();
+            t = t_start;
+            done = false;
+        }
+        self.job = job;
+        self.pieces_changed = false;
+        self.exc = inputs.excitation;
+        self.mtu = inputs.mtu_length;
+        self.t_out = t_out;
+        self.events = opts.events;
+        self.max_steps = opts.max_steps;
+        self.floor = floor;
+        self.t_end = t_end;
+        self.next_knot = 0;
+        self.solver = solver;
+        self.track = Track { signs: Signs::default(), pending: None, landed: None, next_out: 1, sol };
+        self.t = t;
+        self.y = initial;
+        self.h_next = 0.0;
+        self.in_knot_segment = false;
+        self.tb = f64::NAN;
+        self.ku = 0;
+        self.kl = 0;
+        self.seg = None;
+        self.attempt = None;
+        self.done = done;
+        self.idle = false;
+    }
+
+    /// Segment end `k`: `knots[k]`, then `t_end`.
+    #[inline(always)]
+    fn segment_end(&self, k: usize) -> Option<f64> {
+        match self.knots.get(k) {
+            Some(&t) => Some(t),
+            None => (k == self.knots.len()).then_some(self.t_end),
         }
     }
 
@@ -784,10 +861,10 @@ impl<'a, M: Formulation> Run<'a, M> {
                     // the next knot segment: its input pieces (the signs at its start below)
                     // the first knot after t: the knots are sorted and t only moves
                     // forward, so an index that moves forward finds it (O(1) per segment)
-                    while self.next_knot < self.knots.len() && self.knots[self.next_knot] <= self.t {
+                    while self.segment_end(self.next_knot).is_some_and(|k| k <= self.t) {
                         self.next_knot += 1;
                     }
-                    let Some(&tb) = self.knots.get(self.next_knot) else {
+                    let Some(tb) = self.segment_end(self.next_knot) else {
                         self.finish();
                         return false;
                     };

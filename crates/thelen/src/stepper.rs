@@ -22,11 +22,16 @@
 //! failure (the muscle and why) is returned, and every later step is refused
 //! until the state is set again.
 
-use crate::batch::{self, Cancel, Column, Job};
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+
+use crate::batch::{self, Cancel, Column};
 use crate::error::ThelenError;
-use crate::formulation::Formulation;
+use crate::formulation::{Formulation, MAX_OUTPUTS};
 use crate::signal::{Kind, Signal};
-use crate::simulate::{Inputs, Options, Stats};
+use crate::simulate::{self, Inputs, JobSource, Options, Solution, Stats};
 
 /// A failure of a step: the muscle at fault (None: the call itself) and why.
 pub type StepError = (Option<usize>, ThelenError);
@@ -45,13 +50,32 @@ pub struct Muscles<M: Formulation> {
     failed: Option<(Option<usize>, ThelenError)>,
     /// Step on the calling thread alone (no thread pool).
     pub serial: bool,
+    /// Buffers every step reuses (a step's scratch, no state).
+    work: Work,
+}
+
+/// What a step fills in per muscle, kept between steps so that a step
+/// allocates nothing: the inputs' pieces over the step, and the results
+/// (taken as the new state only when every muscle succeeded).
+#[derive(Clone, Debug, Default)]
+struct Work {
+    /// Each muscle's excitation `[u, 0, 0, 0]` and muscle-tendon length `[l, v, 0, 0]`.
+    excitation: Vec<[[f64; 4]; 1]>,
+    mtu_length: Vec<[[f64; 4]; 1]>,
+    /// The state and next step size at the step's end.
+    state: Vec<[f64; 2]>,
+    h_next: Vec<f64>,
+    /// The wanted quantities at the step's end, muscle by muscle (`out[i * Q + k]`).
+    out: Vec<f64>,
+    /// Storage of the lanes' solutions (`simulate::JobSource::storage`), on one thread.
+    pool: Vec<[Vec<f64>; 2]>,
 }
 
 impl<M: Formulation> Muscles<M> {
     /// Muscles at `time` in the states `state`, integrated with `options` (one per muscle).
     pub fn new(muscles: Vec<M>, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64) -> Result<Self, StepError> {
         assert!(options.len() == muscles.len() && state.len() == muscles.len());
-        let mut s = Muscles { h_next: vec![0.0; muscles.len()], muscles, options, state: Vec::new(), time: 0.0, failed: None, serial: false };
+        let mut s = Muscles { h_next: vec![0.0; muscles.len()], muscles, options, state: Vec::new(), time: 0.0, failed: None, serial: false, work: Work::default() };
         s.set_state(state, time)?;
         Ok(s)
     }
@@ -154,10 +178,12 @@ impl<M: Formulation> Muscles<M> {
             }
         }
         let nq = batch::sim_quantities::<M>();
-        assert!(out.len() == wanted.len() && wanted.iter().all(|&q| q < nq) && out.iter().all(|o| o.len() == n));
+        let q = wanted.len();
+        assert!(out.len() == q && wanted.iter().all(|&q| q < nq) && out.iter().all(|o| o.len() == n));
         // the inputs, checked where the step starts and where it ends
-        let mut exc = Vec::with_capacity(n);
-        let mut mtu = Vec::with_capacity(n);
+        let w = &mut self.work;
+        w.excitation.resize(n, [[0.0; 4]]);
+        w.mtu_length.resize(n, [[0.0; 4]]);
         for i in 0..n {
             let (u, l, v) = (excitation.at(i), mtu_length.at(i), mtu_speed.at(i));
             let [a, lm] = self.state[i];
@@ -167,49 +193,176 @@ impl<M: Formulation> Muscles<M> {
                 let expected = "> 0 m at the step's end too (mtu_length + mtu_speed dt)";
                 return Err((Some(i), ThelenError::InvalidInput { field: "mtu_length", value: l1, expected }));
             }
-            exc.push([[u, 0.0, 0.0, 0.0]]);
-            mtu.push([[l, v, 0.0, 0.0]]);
+            w.excitation[i] = [[u, 0.0, 0.0, 0.0]];
+            w.mtu_length[i] = [[l, v, 0.0, 0.0]];
         }
+        w.state.resize(n, [0.0; 2]);
+        w.h_next.resize(n, 0.0);
+        w.out.resize(n * q, 0.0);
         let times = [t0, t1];
-        let jobs: Vec<Job<M>> = (0..n)
-            .map(|i| Job {
-                muscle: self.muscles[i],
-                inputs: Inputs {
-                    excitation: Signal::constant(&exc[i]),
-                    mtu_length: Signal { kind: Kind::Continuous, times: &times, coef: &mtu[i], initial: mtu[i][0][0] },
-                },
-                initial: self.state[i],
-                options: Options { h_init: self.h_next[i], ..self.options[i] },
-            })
-            .collect();
-        // the states (always), then what was asked for, at the step's end
-        let all: Vec<usize> = [0, 1].iter().chain(wanted.iter()).copied().collect();
-        let mut bufs: Vec<Vec<f64>> = all.iter().map(|_| vec![0.0; 2 * n]).collect();
-        let mut views: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
-        let results = batch::simulate_some_from(&jobs, &times, 1, &all, &mut views, cancel, self.serial);
-        if let Some((i, (_, Err(e)))) = results.iter().enumerate().find(|(_, r)| r.1.is_err()) {
-            if *e != ThelenError::Interrupted {
-                self.failed = Some((Some(i), e.clone()));
-            }
-            return Err((Some(i), e.clone()));
-        }
+        let light = batch::light_outputs::<M>(wanted); // (the states always are)
+        let slots = Slots { state: w.state.as_mut_ptr(), h_next: w.h_next.as_mut_ptr(), out: w.out.as_mut_ptr() };
+        let next = AtomicUsize::new(0);
+        let step = StepJobs {
+            muscles: &self.muscles,
+            options: &self.options,
+            state: &self.state,
+            h_next: &self.h_next,
+            excitation: &w.excitation,
+            mtu_length: &w.mtu_length,
+            times: &times,
+            next: &next,
+        };
+        // each thread integrates its own lanes, drawing the muscles from one counter (as
+        // `batch::simulate_some`), and its solutions' storage goes round in `pool`
+        let run_thread = |pool: Vec<[Vec<f64>; 2]>| -> (Stats, Option<StepError>, Vec<[Vec<f64>; 2]>) {
+            let pool = RefCell::new(pool);
+            let mut source = Draw { jobs: step, pool: &pool };
+            let mut total = Stats { h_next: f64::INFINITY, ..Stats::default() };
+            let mut first: Option<StepError> = None;
+            simulate::simulate_from(&mut source, &times, cancel, |i, sol| {
+                let r = step.conclude(i, &sol, light, wanted, slots, &mut total);
+                pool.borrow_mut().push([sol.activation, sol.fiber_length]);
+                if let Err(e) = r {
+                    if first.as_ref().is_none_or(|f| f.0 > Some(i)) {
+                        first = Some((Some(i), e));
+                    }
+                }
+            });
+            (total, first, pool.into_inner())
+        };
+        let threads = if self.serial { 1 } else { batch::lane_threads(n) };
+        let parts: Vec<(Stats, Option<StepError>, _)> = match threads {
+            1 => vec![run_thread(std::mem::take(&mut w.pool))],
+            k => (0..k).into_par_iter().map(|_| run_thread(Vec::new())).collect(),
+        };
         let mut total = Stats { h_next: f64::INFINITY, ..Stats::default() };
-        for (i, (st, _)) in results.iter().enumerate() {
-            self.state[i] = [bufs[0][2 * i + 1], bufs[1][2 * i + 1]];
-            self.h_next[i] = st.h_next;
+        let mut first: Option<StepError> = None;
+        for (st, f, pool) in parts {
+            if threads == 1 {
+                w.pool = pool;
+            }
             total.n_accepted += st.n_accepted;
             total.n_rejected += st.n_rejected;
             total.n_fev += st.n_fev;
             total.n_events += st.n_events;
             total.n_segments += st.n_segments;
             total.h_next = total.h_next.min(st.h_next);
+            if let Some(f) = f {
+                if first.as_ref().is_none_or(|g| g.0 > f.0) {
+                    first = Some(f);
+                }
+            }
         }
+        if let Some((i, e)) = first {
+            if e != ThelenError::Interrupted {
+                self.failed = Some((i, e.clone()));
+            }
+            return Err((i, e));
+        }
+        std::mem::swap(&mut self.state, &mut w.state);
+        std::mem::swap(&mut self.h_next, &mut w.h_next);
         for (k, o) in out.iter_mut().enumerate() {
             for i in 0..n {
-                o[i] = bufs[k + 2][2 * i + 1];
+                o[i] = w.out[i * q + k];
             }
         }
         self.time = t1;
         Ok(total)
+    }
+}
+
+/// Where a step writes muscle `i`'s results (each muscle by one thread only).
+#[derive(Clone, Copy)]
+struct Slots {
+    state: *mut [f64; 2],
+    h_next: *mut f64,
+    out: *mut f64,
+}
+// SAFETY: every muscle's slots are written by the one thread that drew it.
+unsafe impl Send for Slots {}
+unsafe impl Sync for Slots {}
+
+/// One step of every muscle, as the lockstep lanes draw them (from one
+/// counter, shared by the threads): muscle `i` from its state over the
+/// step's two times, under its inputs' pieces.
+#[derive(Clone, Copy)]
+struct StepJobs<'s, M: Formulation> {
+    muscles: &'s [M],
+    options: &'s [Options],
+    state: &'s [[f64; 2]],
+    h_next: &'s [f64],
+    excitation: &'s [[[f64; 4]; 1]],
+    mtu_length: &'s [[[f64; 4]; 1]],
+    times: &'s [f64; 2],
+    next: &'s AtomicUsize,
+}
+
+impl<'s, M: Formulation> StepJobs<'s, M> {
+    fn inputs(&self, i: usize) -> Inputs<'s> {
+        let l = &self.mtu_length[i];
+        Inputs {
+            excitation: Signal::constant(&self.excitation[i]),
+            mtu_length: Signal { kind: Kind::Continuous, times: self.times, coef: l, initial: l[0][0] },
+        }
+    }
+
+    /// Muscle `i`'s solution over the step: its state, next step size and
+    /// wanted quantities at the step's end into `slots`, its work into
+    /// `total`; the error where it failed (as `batch::simulate_some` reports it).
+    fn conclude(&self, i: usize, sol: &Solution, light: bool, wanted: &[usize], slots: Slots, total: &mut Stats) -> Result<(), ThelenError> {
+        let (m, inputs) = (&self.muscles[i], self.inputs(i));
+        let t = self.times[1];
+        let (u, _) = inputs.excitation.at_sorted(t, &mut 0);
+        let (lmt, vmt) = inputs.mtu_length.at_sorted(t, &mut 0);
+        let mut vals = [0.0; MAX_OUTPUTS + batch::SIM_STATES_AND_INPUTS.len()];
+        let failure = batch::output_row(m, light, t, [sol.activation[1], sol.fiber_length[1]], [u, lmt, vmt], false, &mut vals);
+        // a result outside the domain is earlier than an integration failure (the states are NaN after that)
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        sol.status.clone()?;
+        let st = &sol.stats;
+        total.n_accepted += st.n_accepted;
+        total.n_rejected += st.n_rejected;
+        total.n_fev += st.n_fev;
+        total.n_events += st.n_events;
+        total.n_segments += st.n_segments;
+        total.h_next = total.h_next.min(st.h_next);
+        let q = wanted.len();
+        // SAFETY: muscle i's slots (i < n, the buffers' lengths n and n * q), written by this thread only.
+        unsafe {
+            *slots.state.add(i) = [vals[0], vals[1]];
+            *slots.h_next.add(i) = st.h_next;
+            for (k, &w) in wanted.iter().enumerate() {
+                *slots.out.add(i * q + k) = vals[w];
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One thread's draw of a step's muscles, with the storage its emitted solutions gave back.
+struct Draw<'s, 'p, M: Formulation> {
+    jobs: StepJobs<'s, M>,
+    pool: &'p RefCell<Vec<[Vec<f64>; 2]>>,
+}
+
+impl<'s, M: Formulation> JobSource<'s, M> for Draw<'s, '_, M> {
+    fn len(&self) -> usize {
+        self.jobs.muscles.len()
+    }
+    fn next(&mut self) -> Option<(usize, Result<simulate::Job<'s, M>, ThelenError>)> {
+        let i = self.skip()?;
+        let j = &self.jobs;
+        let options = Options { h_init: j.h_next[i], ..j.options[i] };
+        Some((i, Ok((j.muscles[i], j.inputs(i), j.state[i], options))))
+    }
+    fn skip(&mut self) -> Option<usize> {
+        let i = self.jobs.next.fetch_add(1, Ordering::Relaxed);
+        (i < self.jobs.muscles.len()).then_some(i)
+    }
+    fn storage(&mut self) -> [Vec<f64>; 2] {
+        self.pool.borrow_mut().pop().unwrap_or_default()
     }
 }
