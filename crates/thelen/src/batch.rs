@@ -369,8 +369,7 @@ pub fn simulate_some<M: Formulation>(
         let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
-        for j in 0..nt {
-            let t = t_out[j];
+        for (j, &t) in t_out.iter().enumerate() {
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
             let (u, _) = exc.at_sorted(t, &mut cu);
             let (lmt, vmt) = mtu.at_sorted(t, &mut cl);

@@ -446,6 +446,8 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
 ) {
     // each lane's run (idle once emitted: its storage kept for the lane's next muscle)
     let mut runs: [Option<Run<M>>; L] = std::array::from_fn(|_| None);
+    // the constants a new run starts from (`Default` makes a muscle: once, not per run)
+    let mut blank: Option<M::Lanes<1>> = None;
     let mut ml = M::Lanes::<L>::default();
     let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
     let nan_solution = |status| {
@@ -490,18 +492,18 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
                         ll.set_constant(i, l);
                         break;
                     };
-                    let (m, inputs, initial, opts) = match job {
+                    let job = match job {
                         Ok(job) => job,
                         Err(e) => {
                             emit(k, nan_solution(Err(e)));
                             continue;
                         }
                     };
-                    ml.set(i, &m);
+                    ml.set(i, &job.0);
                     let storage = jobs.storage();
                     match &mut runs[i] {
-                        Some(run) => run.restart(k, m, inputs, t_out, initial, opts, storage),
-                        slot => *slot = Some(Run::new(k, m, inputs, t_out, initial, opts, storage)),
+                        Some(run) => run.restart(k, job, t_out, storage),
+                        slot => *slot = Some(Run::new(k, job, t_out, storage, *blank.get_or_insert_with(Default::default))),
                     }
                 }
                 let run = runs[i].as_mut().unwrap();
@@ -700,19 +702,13 @@ struct Track {
 }
 
 impl<'a, M: Formulation> Run<'a, M> {
-    fn new(
-        job: usize,
-        m: M,
-        inputs: Inputs<'a>,
-        t_out: &'a [f64],
-        initial: [f64; 2],
-        opts: Options,
-        storage: [Vec<f64>; 2],
-    ) -> Self {
+    /// A run of `job` (`blank`: any lane constants, replaced by the muscle's).
+    fn new(job: usize, muscle: Job<'a, M>, t_out: &'a [f64], storage: [Vec<f64>; 2], blank: M::Lanes<1>) -> Self {
+        let (_, inputs, initial, opts) = muscle;
         let mut run = Run {
             job,
             alone: Alone::<M> {
-                m: M::Lanes::<1>::default(),
+                m: blank,
                 u: PieceLanes::default(),
                 l: PieceLanes::default(),
             },
@@ -740,23 +736,15 @@ impl<'a, M: Formulation> Run<'a, M> {
             done: true,
             idle: false,
         };
-        run.restart(job, m, inputs, t_out, initial, opts, storage);
+        run.restart(job, muscle, t_out, storage);
         run
     }
 
     /// This run starts `job` afresh, in place: what [`Run::new`] makes, with
     /// the storage of its knots reused (a run is large: a new one would be
     /// made aside and copied in) and the solution's from `storage`.
-    fn restart(
-        &mut self,
-        job: usize,
-        m: M,
-        inputs: Inputs<'a>,
-        t_out: &'a [f64],
-        initial: [f64; 2],
-        opts: Options,
-        [mut activation, mut fiber_length]: [Vec<f64>; 2],
-    ) {
+    fn restart(&mut self, job: usize, (m, inputs, initial, opts): Job<'a, M>, t_out: &'a [f64], storage: [Vec<f64>; 2]) {
+        let [mut activation, mut fiber_length] = storage;
         let n_out = t_out.len();
         for v in [&mut activation, &mut fiber_length] {
             v.clear();
