@@ -359,6 +359,13 @@ pub trait JobSource<'a, M: Formulation> {
     fn storage(&mut self) -> [Vec<f64>; 2] {
         Default::default()
     }
+    /// Muscle `i`'s constants as lane 0 of one lane (`LaneKernel::set`),
+    /// where the source keeps them (a caller of many short simulations of
+    /// the same muscles); else None, and they are computed.
+    fn constants(&self, i: usize) -> Option<&M::Lanes<1>> {
+        let _ = i;
+        None
+    }
 }
 
 /// The jobs of a slice, in order.
@@ -455,6 +462,8 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         Solution { activation: vec![f64::NAN; n], fiber_length: vec![f64::NAN; n], stats: Stats::default(), status }
     };
     let mut drained = false;
+    // the idle lanes whose inputs are set to their harmless state already
+    let mut benign = [false; L];
     let mut steps = [Step {
         t0: 0.0,
         t1: 0.0,
@@ -485,25 +494,31 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
                 if !busy(&runs[i]) {
                     let next = if drained { None } else { jobs.next() };
                     let Some((k, job)) = next else {
-                        // idle: a harmless state (normal numbers throughout)
+                        // idle: a harmless state (normal numbers throughout), set once
                         drained = true;
-                        let (_, (u, l)) = ml.benign_state(i);
-                        ul.set_constant(i, u);
-                        ll.set_constant(i, l);
+                        if !benign[i] {
+                            benign[i] = true;
+                            let (_, (u, l)) = ml.benign_state(i);
+                            ul.set_constant(i, u);
+                            ll.set_constant(i, l);
+                        }
                         break;
                     };
-                    let job = match job {
+                    let job = match &job {
                         Ok(job) => job,
                         Err(e) => {
-                            emit(k, nan_solution(Err(e)));
+                            emit(k, nan_solution(Err(e.clone())));
                             continue;
                         }
                     };
                     ml.set(i, &job.0);
-                    let storage = jobs.storage();
+                    let (storage, constants) = (jobs.storage(), jobs.constants(k));
                     match &mut runs[i] {
-                        Some(run) => run.restart(k, job, t_out, storage),
-                        slot => *slot = Some(Run::new(k, job, t_out, storage, *blank.get_or_insert_with(Default::default))),
+                        Some(run) => run.restart(k, job, t_out, storage, constants),
+                        slot => {
+                            let blank = *blank.get_or_insert_with(Default::default);
+                            *slot = Some(Run::new(k, job, t_out, storage, constants, blank))
+                        }
                     }
                 }
                 let run = runs[i].as_mut().unwrap();
@@ -703,8 +718,15 @@ struct Track {
 
 impl<'a, M: Formulation> Run<'a, M> {
     /// A run of `job` (`blank`: any lane constants, replaced by the muscle's).
-    fn new(job: usize, muscle: Job<'a, M>, t_out: &'a [f64], storage: [Vec<f64>; 2], blank: M::Lanes<1>) -> Self {
-        let (_, inputs, initial, opts) = muscle;
+    fn new(
+        job: usize,
+        muscle: &Job<'a, M>,
+        t_out: &'a [f64],
+        storage: [Vec<f64>; 2],
+        constants: Option<&M::Lanes<1>>,
+        blank: M::Lanes<1>,
+    ) -> Self {
+        let (_, inputs, initial, opts) = *muscle;
         let mut run = Run {
             job,
             alone: Alone::<M> {
@@ -736,14 +758,23 @@ impl<'a, M: Formulation> Run<'a, M> {
             done: true,
             idle: false,
         };
-        run.restart(job, muscle, t_out, storage);
+        run.restart(job, muscle, t_out, storage, constants);
         run
     }
 
     /// This run starts `job` afresh, in place: what [`Run::new`] makes, with
     /// the storage of its knots reused (a run is large: a new one would be
-    /// made aside and copied in) and the solution's from `storage`.
-    fn restart(&mut self, job: usize, (m, inputs, initial, opts): Job<'a, M>, t_out: &'a [f64], storage: [Vec<f64>; 2]) {
+    /// made aside and copied in), the solution's from `storage` and the
+    /// muscle's lane constants from `constants` (`JobSource::constants`).
+    fn restart(
+        &mut self,
+        job: usize,
+        (m, inputs, initial, opts): &Job<'a, M>,
+        t_out: &'a [f64],
+        storage: [Vec<f64>; 2],
+        constants: Option<&M::Lanes<1>>,
+    ) {
+        let (inputs, initial, opts) = (*inputs, *initial, *opts);
         let [mut activation, mut fiber_length] = storage;
         let n_out = t_out.len();
         for v in [&mut activation, &mut fiber_length] {
@@ -751,7 +782,10 @@ impl<'a, M: Formulation> Run<'a, M> {
             v.resize(n_out, f64::NAN);
         }
         let mut sol = Solution { activation, fiber_length, stats: Stats::default(), status: Ok(()) };
-        self.alone.m.set(0, &m);
+        match constants {
+            Some(c) => self.alone.m = *c,
+            None => self.alone.m.set(0, m),
+        }
         let mut solver = Dopri5::<2>::with_atol(opts.rtol, opts.atol);
         solver.h_max = opts.h_max;
         solver.max_steps = opts.max_steps;

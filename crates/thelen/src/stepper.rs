@@ -29,7 +29,7 @@ use rayon::prelude::*;
 
 use crate::batch::{self, Cancel, Column};
 use crate::error::ThelenError;
-use crate::formulation::{Formulation, MAX_OUTPUTS};
+use crate::formulation::{Formulation, LaneKernel, MAX_OUTPUTS};
 use crate::signal::{Kind, Signal};
 use crate::simulate::{self, Inputs, JobSource, Options, Solution, Stats};
 
@@ -37,9 +37,11 @@ use crate::simulate::{self, Inputs, JobSource, Options, Solution, Stats};
 pub type StepError = (Option<usize>, ThelenError);
 
 /// N muscles of formulation `M`, their states and the time.
-#[derive(Clone, Debug)]
+#[derive(Clone)]
 pub struct Muscles<M: Formulation> {
     muscles: Vec<M>,
+    /// Each muscle's constants as one lane (`simulate::JobSource::constants`: computed once, not at every step).
+    constants: Vec<M::Lanes<1>>,
     options: Vec<Options>,
     /// (activation, fiber length) of each muscle at `time`.
     state: Vec<[f64; 2]>,
@@ -71,11 +73,43 @@ struct Work {
     pool: Vec<[Vec<f64>; 2]>,
 }
 
+impl<M: Formulation> std::fmt::Debug for Muscles<M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Muscles")
+            .field("muscles", &self.muscles)
+            .field("options", &self.options)
+            .field("state", &self.state)
+            .field("h_next", &self.h_next)
+            .field("time", &self.time)
+            .field("failed", &self.failed)
+            .field("serial", &self.serial)
+            .finish_non_exhaustive()
+    }
+}
+
 impl<M: Formulation> Muscles<M> {
     /// Muscles at `time` in the states `state`, integrated with `options` (one per muscle).
     pub fn new(muscles: Vec<M>, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64) -> Result<Self, StepError> {
         assert!(options.len() == muscles.len() && state.len() == muscles.len());
-        let mut s = Muscles { h_next: vec![0.0; muscles.len()], muscles, options, state: Vec::new(), time: 0.0, failed: None, serial: false, work: Work::default() };
+        let constants = muscles
+            .iter()
+            .map(|m| {
+                let mut c = M::Lanes::<1>::default();
+                c.set(0, m);
+                c
+            })
+            .collect();
+        let mut s = Muscles {
+            h_next: vec![0.0; muscles.len()],
+            muscles,
+            constants,
+            options,
+            state: Vec::new(),
+            time: 0.0,
+            failed: None,
+            serial: false,
+            work: Work::default(),
+        };
         s.set_state(state, time)?;
         Ok(s)
     }
@@ -157,7 +191,10 @@ impl<M: Formulation> Muscles<M> {
         wanted: &[usize],
         out: &mut [&mut [f64]],
         cancel: &Cancel,
-    ) -> Result<Stats, StepError> {
+    ) -> Result<Stats, StepError>
+    where
+        M::Lanes<1>: Sync,
+    {
         if let Some((i, e)) = &self.failed {
             let reason = format!("a previous step failed ({e}); set the state (or reset) before stepping again");
             return Err((*i, ThelenError::Integration { t: self.time, reason, cause: None }));
@@ -205,6 +242,7 @@ impl<M: Formulation> Muscles<M> {
         let next = AtomicUsize::new(0);
         let step = StepJobs {
             muscles: &self.muscles,
+            constants: &self.constants,
             options: &self.options,
             state: &self.state,
             h_next: &self.h_next,
@@ -215,9 +253,11 @@ impl<M: Formulation> Muscles<M> {
         };
         // each thread integrates its own lanes, drawing the muscles from one counter (as
         // `batch::simulate_some`), and its solutions' storage goes round in `pool`
+        let threads = if self.serial { 1 } else { batch::lane_threads(n) };
         let run_thread = |pool: Vec<[Vec<f64>; 2]>| -> (Stats, Option<StepError>, Vec<[Vec<f64>; 2]>) {
             let pool = RefCell::new(pool);
-            let mut source = Draw { jobs: step, pool: &pool };
+            // one thread alone counts the muscles itself (no atomic increment per muscle)
+            let mut source = Draw { jobs: step, pool: &pool, alone: (threads == 1).then_some(0) };
             let mut total = Stats { h_next: f64::INFINITY, ..Stats::default() };
             let mut first: Option<StepError> = None;
             simulate::simulate_from(&mut source, &times, cancel, |i, sol| {
@@ -231,7 +271,6 @@ impl<M: Formulation> Muscles<M> {
             });
             (total, first, pool.into_inner())
         };
-        let threads = if self.serial { 1 } else { batch::lane_threads(n) };
         let parts: Vec<(Stats, Option<StepError>, _)> = match threads {
             1 => vec![run_thread(std::mem::take(&mut w.pool))],
             k => (0..k).into_par_iter().map(|_| run_thread(Vec::new())).collect(),
@@ -289,6 +328,7 @@ unsafe impl Sync for Slots {}
 #[derive(Clone, Copy)]
 struct StepJobs<'s, M: Formulation> {
     muscles: &'s [M],
+    constants: &'s [M::Lanes<1>],
     options: &'s [Options],
     state: &'s [[f64; 2]],
     h_next: &'s [f64],
@@ -346,6 +386,8 @@ impl<'s, M: Formulation> StepJobs<'s, M> {
 struct Draw<'s, 'p, M: Formulation> {
     jobs: StepJobs<'s, M>,
     pool: &'p RefCell<Vec<[Vec<f64>; 2]>>,
+    /// The next muscle when this thread draws alone (`jobs.next` unused), else None.
+    alone: Option<usize>,
 }
 
 impl<'s, M: Formulation> JobSource<'s, M> for Draw<'s, '_, M> {
@@ -359,10 +401,19 @@ impl<'s, M: Formulation> JobSource<'s, M> for Draw<'s, '_, M> {
         Some((i, Ok((j.muscles[i], j.inputs(i), j.state[i], options))))
     }
     fn skip(&mut self) -> Option<usize> {
-        let i = self.jobs.next.fetch_add(1, Ordering::Relaxed);
+        let i = match &mut self.alone {
+            Some(k) => {
+                *k += 1;
+                *k - 1
+            }
+            None => self.jobs.next.fetch_add(1, Ordering::Relaxed),
+        };
         (i < self.jobs.muscles.len()).then_some(i)
     }
     fn storage(&mut self) -> [Vec<f64>; 2] {
         self.pool.borrow_mut().pop().unwrap_or_default()
+    }
+    fn constants(&self, i: usize) -> Option<&M::Lanes<1>> {
+        Some(&self.jobs.constants[i])
     }
 }
