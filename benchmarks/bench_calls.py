@@ -18,7 +18,8 @@ Run (from the repository root, after ``make setup``)::
 (3) ``thelen.Muscles.step``: one muscle stepped at 1 ms (its overhead per
     call over the core's work, and the time per call), and the 92 gait2392
     muscles stepped at 1 ms for 1 s against ``simulate`` of the same
-    piecewise-linear inputs (the lockstep batch) on the same cores.
+    piecewise-linear inputs (the lockstep batch): CPU time on one thread, the
+    two alternated, and wall time on all cores.
 
 Every time is the minimum of ``--repeat`` runs (the machine is shared); in
 (2) of 20 x ``--repeat`` runs of 250 calls each (a few ms), so that the
@@ -30,7 +31,11 @@ and tests/test_muscles.py.
 from __future__ import annotations
 
 import argparse
+import os
 import time
+
+# part (3) measures CPU time: no idle BLAS threads spinning in it
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
@@ -53,6 +58,13 @@ def best(fn, repeat, inner=1):
             fn()
         b = min(b, (time.perf_counter() - t0) / inner)
     return b
+
+
+def cpu(fn):
+    """The CPU time of one call of ``fn`` (all of the process's threads), s."""
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
 
 
 def part1(args):
@@ -140,12 +152,15 @@ def part3(args):
     def simulated(threads=None):
         thelen.simulate(p, tk, exc, lin, initial_activation=0.05, rtol=1e-6, outputs=["tendon_force"], threads=threads)
 
-    ts = best(stepped, max(1, args.repeat // 2))
+    # CPU time, the two alternated (a shared machine's load changes from one run to the next)
+    ts, t1 = np.inf, np.inf
+    for _ in range(max(2, args.repeat)):
+        ts = min(ts, cpu(stepped))
+        t1 = min(t1, cpu(lambda: simulated(1)))
     tb = best(simulated, max(1, args.repeat // 2))
-    t1 = best(lambda: simulated(1), max(1, args.repeat // 2))
-    print(f"{n} gait2392 muscles, 1 s at 1 ms, rtol 1e-6: stepped {ts * 1e3:.1f} ms ({ts / steps * 1e6:.1f} us per step, "
+    print(f"{n} gait2392 muscles, 1 s at 1 ms, rtol 1e-6: stepped {ts * 1e3:.1f} ms CPU ({ts / steps * 1e6:.1f} us per step, "
           f"{ts / steps / n * 1e6:.2f} us per muscle-step, on the calling thread); simulate of the same inputs (the lockstep "
-          f"batch) {t1 * 1e3:.1f} ms on 1 thread (ratio {ts / t1:.2f}), {tb * 1e3:.1f} ms on all cores (ratio {ts / tb:.2f})")
+          f"batch) {t1 * 1e3:.1f} ms CPU on 1 thread (ratio {ts / t1:.2f}); {tb * 1e3:.1f} ms wall on all cores (ratio {ts / tb:.2f})")
 
 
 def main() -> None:

@@ -154,3 +154,65 @@ def test_constructor_errors():
         thelen.Muscles(p, mtu_length=LMT0, names=["a"])
     with pytest.raises(thelen.InputError, match="fiber_length"):
         thelen.Muscles(p, fiber_length=[0.05, -1.0, 0.05])
+
+
+def _stepped(p, lmt, u, dt, **kw):
+    """Every step's outputs (steps, Q, N) and the final state of ``Muscles(p)`` under lengths (N, K+1), excitations (N, K)."""
+    m = thelen.Muscles(p, activation=0.05, mtu_length=lmt[:, 0], outputs=["tendon_force", "fiber_length", "fiber_velocity"], **kw)
+    speed = (lmt[:, 1:] - lmt[:, :-1]) / dt
+    got = np.array([m.step(dt, np.ascontiguousarray(u[:, k]), np.ascontiguousarray(lmt[:, k]), np.ascontiguousarray(speed[:, k]))
+                    for k in range(u.shape[1])])
+    return got, m.activation, m.fiber_length, m._core.h_next
+
+
+def _tiled(p, reps):
+    n = int(np.broadcast_shapes(*(np.shape(v) for v in p._values.values()))[0])
+    return type(p)(**{f: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (n,)), reps) for f, v in p._values.items()})
+
+
+@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+def test_a_muscle_steps_to_the_same_bits_alone_in_any_batch_and_on_any_thread(formulation):
+    """Each muscle's numbers depend on its own inputs only: stepped alone, in a set of
+    12 (on 1 or 2 threads) or of 300 (the threaded default beyond 256), the same bits."""
+    p = _tiled(SETS[formulation], 4)  # 12 muscles
+    t, lmt3, u3 = inputs(k=40)
+    dt = t[1] - t[0]
+    rng = np.random.default_rng(1)
+    lmt = np.tile(lmt3, (4, 1)) + 0.002 * rng.standard_normal((12, 1))
+    u = np.clip(np.tile(u3, (4, 1)) + 0.1 * rng.uniform(size=(12, 1)), 0.0, 1.0)
+    one = [type(p)(**{f: np.asarray(v)[i:i + 1] for f, v in p._values.items()}) for i in range(12)]
+    alone = [_stepped(one[i], lmt[i:i + 1], u[i:i + 1], dt, rtol=1e-7) for i in range(12)]
+    for threads in (1, 2, None):
+        got, a, lm, h = _stepped(p, lmt, u, dt, rtol=1e-7, threads=threads)
+        for i, (g1, a1, lm1, h1) in enumerate(alone):
+            assert np.array_equal(got[:, :, i], g1[:, :, 0]), (threads, i)
+            assert (a[i], lm[i], h[i]) == (a1[0], lm1[0], h1[0])
+    big, a, lm, h = _stepped(_tiled(p, 25), np.tile(lmt, (25, 1)), np.tile(u, (25, 1)), dt, rtol=1e-7)
+    for i in range(0, 300, 37):
+        assert np.array_equal(big[:, :, i], alone[i % 12][0][:, :, 0]) and h[i] == alone[i % 12][3][0]
+
+
+def test_a_failure_on_threads_names_the_first_muscle_and_changes_nothing():
+    p = _tiled(SETS["opensim2"], 20)  # 60 muscles, 2 threads: both draw lanes
+    lmt = np.tile(LMT0, 20)
+    m = thelen.Muscles(p, activation=0.1, mtu_length=lmt, threads=2)
+    m.step(1e-3, 0.5, lmt, 0.0)
+    before = (m.activation, m.fiber_length, m.time, m._core.h_next)
+    short = lmt.copy()
+    short[[41, 44, 58]] = 0.01  # the tendon would be shorter than nothing
+    with pytest.raises(thelen.SimulationError, match="muscle 41") as e:
+        m.step(1e-3, 0.5, short, 0.0)
+    assert e.value.index == 41
+    for x, y in zip(before, (m.activation, m.fiber_length, m.time, m._core.h_next)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_strided_inputs_are_read_as_their_values():
+    """A column of an (N, K) array, or a reversed view, steps as its contiguous copy (no NumPy round trip)."""
+    p = SETS["opensim4"]
+    t, lmt, u = inputs(k=5)
+    a, b = (thelen.Muscles(p, activation=0.05, mtu_length=lmt[:, 0]) for _ in range(2))
+    for k in range(5):
+        got = a.step(1e-3, u[:, k], lmt[:, k], (lmt[::-1, k + 1] - lmt[::-1, k])[::-1] / 1e-3)
+        want = b.step(1e-3, u[:, k].copy(), lmt[:, k].copy(), ((lmt[:, k + 1] - lmt[:, k]) / 1e-3).copy())
+        assert not u[:, k].flags.c_contiguous and np.array_equal(got, want)

@@ -36,10 +36,12 @@ macro_rules! each {
     };
 }
 
-/// An input of a step: a float, or a float64 array of one value per muscle.
+/// An input of a step: a float, or a float64 array of one value per muscle
+/// (read in place when contiguous, else copied: a column of a 2-D array).
 enum Input<'py> {
     Scalar([f64; 1]),
     Array(Bound<'py, PyArray1<f64>>),
+    Copied(Vec<f64>),
 }
 
 impl Input<'_> {
@@ -51,6 +53,7 @@ impl Input<'_> {
             Input::Array(a) => unsafe { a.as_slice() }
                 .map(Column)
                 .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array"))),
+            Input::Copied(v) => Ok(Column(v)),
         }
     }
 }
@@ -63,6 +66,9 @@ fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<
         if a.is_c_contiguous() {
             return Ok(Input::Array(a.clone()));
         }
+        // a strided view (a column of an (N, K) array, say): copied here, without NumPy calls
+        // SAFETY: only read, while the interpreter is held (nothing else runs to change it).
+        return Ok(Input::Copied(unsafe { a.as_array() }.iter().copied().collect()));
     }
     // anything else array-like (ints, lists, 0-d arrays, other dtypes), through NumPy
     let np = py.import("numpy")?;
