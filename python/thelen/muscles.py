@@ -77,7 +77,7 @@ class Muscles:
     threads : int, optional
         Worker threads. Default: a set of up to 256 muscles is stepped on
         the calling thread (a step of them is too short to share: 92
-        muscles at 1 ms measured 67 ms per simulated second alone, 91 ms on
+        muscles at 1 ms measured 50 ms per simulated second alone, 57 ms on
         two cores), a larger one on all cores.
     outputs : sequence of str
         The quantities ``step`` returns, in this order (names of

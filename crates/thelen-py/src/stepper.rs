@@ -219,7 +219,7 @@ impl Stepper {
         let serial = batch::simulate_is_serial(n);
         let result = if threads == Some(1) || (threads.is_none() && n <= SERIAL_STEP) {
             // one thread asked for, or too few muscles for a step to be worth sharing (handing
-            // it to a pool and back costs more than it saves: 92 muscles at 1 ms, 67 vs 91 ms
+            // it to a pool and back costs more than it saves: 92 muscles at 1 ms, 50 vs 57 ms
             // for 1 s): done here, on this thread
             each!(inner, m, M => { m.serial = true; m.step(dt, u, l, v, outputs, &mut rows, &batch::NEVER) })
         } else {

@@ -2,9 +2,10 @@
 //! a time by a caller that owns the clock (a multibody engine, a controller,
 //! a learning loop), as `thelen.Muscles` in Python.
 //!
-//! A step from `t` to `t + dt` is one simulation of every muscle
-//! (`batch::simulate_some`, the lockstep lanes, its events and domain
-//! checks) with the inputs the caller gives at `t`:
+//! A step from `t` to `t + dt` is one simulation of every muscle (the
+//! lockstep lanes of `simulate::simulate_from`, their events and domain
+//! checks, the outputs by `batch::output_row`: the numbers of
+//! `batch::simulate_some`) with the inputs the caller gives at `t`:
 //! * the excitation held over the step (a zero-order hold, as a controller
 //!   sampled at the step's start);
 //! * the muscle-tendon length `mtu_length + mtu_speed (s - t)`: a linear
@@ -17,6 +18,12 @@
 //! for step: the same numbers as `simulate::simulate` with linear and step
 //! signals on those knots, up to the roundoff of `mtu_length + mtu_speed dt`
 //! against the next knot's value.
+//!
+//! What a step needs per muscle and does not keep (its inputs' pieces, its
+//! results until every muscle has succeeded, its lane's solution storage)
+//! lives in buffers kept between steps, and each muscle's lane constants are
+//! computed once (`simulate::JobSource::constants`): a step allocates
+//! nothing and recomputes nothing of the muscles.
 //!
 //! A step is all or nothing: if any muscle fails, no state changes, the
 //! failure (the muscle and why) is returned, and every later step is refused
