@@ -333,7 +333,7 @@ pub fn simulate_many_until<M: Formulation, F: FnMut(usize, Solution)>(
 
 /// [`simulate_many_until`] on the muscles `source` hands out, one at a time
 /// as lanes become free: several threads may draw from one shared source
-/// (`batch::simulate_some_from`), each integrating its own lanes.
+/// (`batch::simulate_some`, `stepper`), each integrating its own lanes.
 pub fn simulate_from<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
     source: &mut S,
     t_out: &'a [f64],
