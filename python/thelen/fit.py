@@ -247,6 +247,11 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
         y, code = simulate(x)
         return w_all * (y - y_meas), (code, y)
 
+    import time as _time
+
+    t_first = _time.perf_counter()
+    # one compiled function returns the residuals and their Jacobian (forward mode, one column per
+    # free value): traced and compiled once per fit
     jac_fn = jax.jit(jax.jacfwd(residual, has_aux=True))
     n_sim = 0
 
@@ -260,9 +265,6 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
     x = np.ones(len(free))
     xlo, xhi = lo / theta0, hi / theta0
     xlo, xhi = np.minimum(xlo, xhi), np.maximum(xlo, xhi)  # a negative start flips the scaled bounds
-    import time as _time
-
-    t_first = _time.perf_counter()
     r, J, code = evaluate(x)
     first_call_s = _time.perf_counter() - t_first
     if code != 0 or not np.isfinite(r).all():

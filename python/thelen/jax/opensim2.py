@@ -242,3 +242,120 @@ def isometric_residual(params, activation, fiber_length, mtu_length):
     fa = jnp.where(activation < EPSILON, EPSILON, activation) * active_force_length(x, p.kshape_active)
     fpe = passive_force_length(x, p.fmax_muscle_strain, p.kshape_passive)
     return fse - cos_alpha * (fa + fpe)
+
+
+# ---------------------------------------------------------------------------
+# The right-hand side of a simulation with its switching functions
+# ---------------------------------------------------------------------------
+#: The model's kinks as zeros of switching functions, in the core's order (``simulate::switches_of``,
+#: ``crates/thelen/src/simulate.rs``): F^CE - Fa, F^CE, F^CE - 0.95 Fa Flen, eT/eps0T, eT/eps_toe - 1,
+#: lM/l0 - (1 + eps0M), u - a, a/1e-6 - 1, a - 1, w/lM - 1 (NaN for an unpennated muscle).
+N_SWITCHES = 10
+
+
+def _pick(side, k, natural):
+    """The branch condition "g_k > 0" of a kink: the natural one (from the state) where ``side`` is
+    None or side[k] == 0, else the frozen one (side[k] > 0)."""
+    if side is None:
+        return natural
+    return jnp.where(side[k] == 0.0, natural, side[k] > 0.0)
+
+
+def rates(params, excitation, activation, fiber_length, mtu_length, mtu_speed=0.0, side=None):
+    """(da/dt, dlM/dt, g): the state derivatives as ``derivatives`` (with the simulation's floor: the
+    fiber never shortens below the muscle width), and the switching functions g (N_SWITCHES,).
+
+    ``side`` (None or N_SWITCHES values in {-1, 0, +1}) freezes the branches: where side[k] != 0 each
+    piecewise formula whose kink is g_k = 0 takes the branch of that side whatever the state, continued
+    analytically a little past its kink (its arguments bounded so that a step attempt far past it stays
+    finite). A simulation freezes them for the length of each step (``thelen.jax.simulation``), so that
+    every stage of a step sees one smooth branch. With ``side=None`` the branches follow the state and
+    the values equal ``derivatives`` (tested)."""
+    p = params
+    l0 = p.optimal_fiber_length
+    u = jnp.asarray(excitation, dtype=jnp.float64)
+    a = jnp.asarray(activation, dtype=jnp.float64)
+    lm = jnp.asarray(fiber_length, dtype=jnp.float64)
+    lmt = jnp.asarray(mtu_length, dtype=jnp.float64)
+    vmt = jnp.asarray(mtu_speed, dtype=jnp.float64)
+    frozen = side is not None
+
+    xn = lm / l0
+    # pennation (the kink at w/lM = 1 keeps its natural selection: there the fiber follows the MTU)
+    w = l0 * jnp.sin(p.pennation_angle_at_optimal)
+    zero = lm == 0.0
+    x = jnp.where(zero, 0.0, w / jnp.where(zero, 1.0, lm))
+    inside = (x > 0.0) & (x < 1.0)
+    xs = jnp.where(inside, x, 0.0)
+    cos_alpha = jnp.where(x <= 0.0, 1.0, jnp.where(x >= 1.0, 0.0, jnp.sqrt(1.0 - xs * xs)))
+    e = (lmt - lm * cos_alpha) / p.tendon_slack_length - 1.0
+    # tendon (kinks 3, 4)
+    e_toe = TOE_STRAIN_FRACTION * p.fmax_tendon_strain
+    is_linear = _pick(side, 4, e > e_toe)
+    is_toe = _pick(side, 3, e > 0.0) & ~is_linear
+    et = jnp.where(is_toe, jnp.minimum(e, 3.0 * e_toe) if frozen else e, 0.0)
+    toe = FTOE * (jnp.exp(KTOE * et / e_toe) - 1.0) / (jnp.exp(KTOE) - 1.0)
+    fse = jnp.where(is_linear, (KLIN_NUMERATOR / p.fmax_tendon_strain) * (e - e_toe) + FTOE, jnp.where(is_toe, toe, 0.0))
+    fse = fse + TENDON_FLOOR * (1.0 + e)
+    # active and passive force-length (kink 5)
+    fl = active_force_length(xn, p.kshape_active)
+    e0, kp = p.fmax_muscle_strain, p.kshape_passive
+    p_linear = _pick(side, 5, xn > 1.0 + e0)
+    xe = jnp.where(p_linear, 1.0 + e0, jnp.minimum(xn, 1.0 + 3.0 * e0) if frozen else xn)
+    fpe = jnp.where(p_linear, 1.0 + (kp / e0) * (xn - (1.0 + e0)), jnp.exp(kp * (xe - 1.0) / e0) / jnp.exp(kp))
+    # inverse force-velocity (kinks 0, 1, 2; the activation floor, kink 7)
+    singular = cos_alpha == 0.0
+    fce = fse / jnp.where(singular, 1.0, cos_alpha) - fpe
+    floor = _pick(side, 7, ~(a < EPSILON)) if frozen else ~(a < EPSILON)
+    af_a = jnp.where(floor, jnp.maximum(a, 0.5 * EPSILON) if frozen else a, EPSILON)
+    fa = af_a * fl
+    af, flen, d = p.af, p.flen, p.damping
+    g0 = EXTRAP * fa * flen
+
+    def shortening(f):
+        return (f - fa) / (fa + f / af + d)
+
+    def lengthening(f):
+        return (f - fa) / ((2.0 + 2.0 / af) * (fa * flen - f) / (flen - 1.0) + d)
+
+    fv0, fv1 = shortening(0.0), shortening(EPSILON)
+    below = fv0 + fce / (EPSILON / (fv1 - fv0))
+    gv0 = lengthening(g0)
+    g1 = (EXTRAP + EPSILON) * fa * flen
+    above = gv0 + ((lengthening(g1) - gv0) / (g1 - g0)) * (fce - g0)
+    lt_fa = ~_pick(side, 0, fce - fa >= 0.0)
+    neg = ~_pick(side, 1, fce >= 0.0)
+    lt_g0 = ~_pick(side, 2, fce - g0 >= 0.0)
+    is_short = ~neg & lt_fa
+    is_long = ~lt_fa & lt_g0
+    if frozen:  # continued past the kink, bounded short of the rows' poles
+        fs = jnp.clip(fce, -0.5 * af * (fa + d), fa + 0.5 * (fa * flen - fa))
+        fls = jnp.clip(fce, 0.5 * fa, fa * (1.0 + 0.99 * (flen - 1.0)))
+    else:
+        fs, fls = fce, fce
+    short = shortening(jnp.where(is_short, fs, 0.0))
+    long = lengthening(jnp.where(is_long, fls, fa))
+    v_norm = jnp.where(lt_fa, jnp.where(neg, below, short), jnp.where(lt_g0, long, above))
+    # Vmax (kink 8)
+    below_one = ~_pick(side, 8, a >= 1.0) if frozen else a < 1.0
+    vmax = jnp.where(below_one, p.vmax0 + a * (p.vmax - p.vmax0), p.vmax) * l0
+    v = jnp.where(singular, jnp.where(fse < SINGULAR_FORCE, 0.0, vmt), v_norm * vmax)
+    dl = jnp.where((lm <= w) & (v < 0.0), 0.0, v)  # the fiber never shortens below the muscle width
+    # activation (kink 6)
+    ua = u - a
+    act = _pick(side, 6, ua >= 0.0) if frozen else u >= a
+    da = jnp.where(act, ua / p.activation_time_constant, ua / p.deactivation_time_constant)
+    fce_k = jnp.where(singular, jnp.nan, fce)
+    g = jnp.stack([
+        fce_k - fa,
+        fce_k,
+        fce_k - g0,
+        e / p.fmax_tendon_strain,
+        e / e_toe - 1.0,
+        xn - (1.0 + e0),
+        ua,
+        a / EPSILON - 1.0,
+        a - 1.0,
+        jnp.where(w > 0.0, w / jnp.where(zero, 1.0, lm) - 1.0, jnp.nan),
+    ], axis=-1)
+    return da, dl, g

@@ -400,3 +400,102 @@ def isometric_residual(params, activation, fiber_length, mtu_length):
     fal = active_force_length(xn, p.kshape_active)
     fpe = passive_force_length(xn, p.fmax_muscle_strain, p.kshape_passive)
     return fse - cos_phi * (a * fal + fpe)
+
+
+# ---------------------------------------------------------------------------
+# The right-hand side of a simulation with its switching functions
+# ---------------------------------------------------------------------------
+#: The model's kinks as zeros of switching functions, in the core's order (``crates/thelen/src/opensim4/lanes.rs``):
+#: F - A, F, F - theta Flen A, eps/eps0T, eps/eps_toe - 1, l/l_o - 1, u - a_bar, a/a_min - 1, a - 1, l/l_min - 1.
+N_SWITCHES = 10
+
+
+def _pick(side, k, natural):
+    """The branch condition "g_k > 0": natural where ``side`` is None or side[k] == 0, else frozen."""
+    if side is None:
+        return natural
+    return jnp.where(side[k] == 0.0, natural, side[k] > 0.0)
+
+
+def rates(params, excitation, activation, fiber_length, mtu_length, mtu_speed=0.0, side=None):
+    """(da/dt, dl/dt, g): the state derivatives as ``derivatives`` (the fiber clamp included) and the
+    switching functions g (N_SWITCHES,); ``side`` freezes the branches as in ``opensim2.rates`` (the
+    fiber clamp l <= l_min and shortening, a discontinuity rather than a kink, stays natural)."""
+    p = params
+    l0 = p.optimal_fiber_length
+    pm = p.maximum_pennation_angle
+    a0 = p.pennation_angle_at_optimal
+    af, flen, theta = p.af, p.flen, p.fv_linear_extrap_threshold
+    u = jnp.asarray(excitation, dtype=jnp.float64)
+    a_state = jnp.asarray(activation, dtype=jnp.float64)
+    l_state = jnp.asarray(fiber_length, dtype=jnp.float64)
+    lmt = jnp.asarray(mtu_length, dtype=jnp.float64)
+    frozen = side is not None
+
+    # §2: the activation clamp (kinks 7, 8)
+    amin = p.minimum_activation
+    a = jnp.where(_pick(side, 8, a_state > 1.0), 1.0, jnp.where(~_pick(side, 7, ~(a_state < amin)), amin, a_state))
+    # §3: the fiber-length clamp (kink 9) and the pennation
+    h = parallelogram_height(l0, a0)
+    lmin = minimum_fiber_length(l0, a0, pm)
+    below_min = ~_pick(side, 9, ~(l_state < lmin))
+    lm = jnp.where(below_min, lmin, l_state)
+    norm_lm = lm / l0
+    phi = pennation_angle(lm, l0, a0, pm)
+    cos_phi = jnp.cos(phi)
+    strain = (lmt - lm * cos_phi) / p.tendon_slack_length - 1.0
+    # §4: the tendon (kinks 3, 4)
+    x = strain
+    e_toe = tendon_toe_strain(p.fmax_tendon_strain)
+    is_lin = _pick(side, 4, x > e_toe)
+    is_toe = _pick(side, 3, x > 0.0) & ~is_lin
+    xt = jnp.where(is_toe, jnp.minimum(x, 3.0 * e_toe) if frozen else x, 0.0)
+    fse = jnp.where(is_lin, tendon_linear_stiffness(p.fmax_tendon_strain) * (x - e_toe) + FTOE,
+                    jnp.where(is_toe, (FTOE / (jnp.exp(KTOE) - 1.0)) * (jnp.exp(KTOE * xt / e_toe) - 1.0), 0.0))
+    # §5: the force-length curves (kink 5)
+    fal = active_force_length(norm_lm, p.kshape_active)
+    above_one = _pick(side, 5, norm_lm > 1.0)
+    xp = jnp.minimum(norm_lm, 1.0 + 3.0 * p.fmax_muscle_strain) if frozen else norm_lm
+    fpe = jnp.where(above_one, (jnp.exp(p.kshape_passive * (xp - 1.0) / p.fmax_muscle_strain) - 1.0) / (jnp.exp(p.kshape_passive) - 1.0), 0.0)
+    force = _safe_div(fse, cos_phi) - fpe
+    # §6: the inverse force-velocity (kinks 0, 1, 2)
+    afl = a * fal
+    g = 0.25 + 0.75 * a
+    asy_e = afl * flen
+    positive = _pick(side, 1, force > 0.0)
+    under = ~_pick(side, 2, ~(force < asy_e * theta))
+    inside = positive & under
+    if frozen:  # continued past the kink, bounded short of the rows' poles
+        fi = jnp.clip(force, -0.5 * af * afl, 0.5 * (1.0 + theta) * asy_e)
+    else:
+        fi = force
+    fi = jnp.where(inside, fi, afl)  # safe: b vanishes at F = Flen A
+    concentric = ~_pick(side, 0, fi - afl > 0.0) if frozen else fi <= afl
+    b, _ = _b_and_slope(fi, afl, af, flen, concentric)
+    curve = g * (fi - afl) / b
+    f0 = jnp.where(~positive, 0.0, theta * asy_e)  # the anchor of the extrapolation
+    b0, db0 = _b_and_slope(f0, afl, af, flen, ~positive)
+    v0 = _safe_div(g * (f0 - afl), b0)
+    slope = _safe_div(g * 1.0, b0) - _safe_div(g * (f0 - afl), b0 * b0) * db0
+    dlce_n = jnp.where(inside, curve, v0 + slope * (force - f0))
+    clamped = (l_state <= lmin) & (dlce_n <= 0.0)  # §3: the unilateral fiber clamp
+    dl = jnp.where(clamped, 0.0, dlce_n * p.max_contraction_velocity * l0)
+    # §2: the activation rate (kink 6)
+    ua = u - a
+    act = _pick(side, 6, ua > 0.0) if frozen else u > a
+    s = 0.5 + 1.5 * a
+    tau = jnp.where(act, p.activation_time_constant * s, p.deactivation_time_constant / s)
+    da = ua / tau
+    gs = jnp.stack([
+        force - afl,
+        force,
+        force - asy_e * theta,
+        strain / p.fmax_tendon_strain,
+        strain / e_toe - 1.0,
+        norm_lm - 1.0,
+        ua,
+        a_state / amin - 1.0,
+        a_state - 1.0,
+        _safe_div(l_state, lmin) - 1.0,
+    ], axis=-1)
+    return da, dl, gs

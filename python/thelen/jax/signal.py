@@ -29,17 +29,25 @@ class Signal:
     """kind in ``"constant"``, ``"linear"``, ``"cubic"``, ``"steps"``; ``times`` (K,) (None for a constant);
     ``values`` (K,) (a constant: a scalar). One muscle's signal (``simulate`` vmaps over muscles)."""
 
-    def __init__(self, kind: str, times: Any, values: Any) -> None:
+    def __init__(self, kind: str, times: Any, values: Any, coefficients: Any = None) -> None:
         self.kind = kind
         self.times = times
         self.values = values
+        self.coefficients = coefficients  # the pieces' coefficients, once computed (``prepared``)
 
     def tree_flatten(self):
-        return (self.times, self.values), self.kind
+        return (self.times, self.values, self.coefficients), self.kind
 
     @classmethod
     def tree_unflatten(cls, kind, children):
         return cls(kind, *children)
+
+    def prepared(self) -> "Signal":
+        """The same signal with its pieces' coefficients computed once (an integrator evaluates it at
+        every stage; without this each evaluation solves the cubic spline again)."""
+        if self.kind == "constant" or self.coefficients is not None:
+            return self
+        return Signal(self.kind, self.times, self.values, self.coef())
 
     @property
     def breakpoints(self):
@@ -67,6 +75,9 @@ class Signal:
         c1 = (y[1:] - y[:-1]) / h - h * (2.0 * m[:-1] + m[1:]) / 6.0
         return jnp.stack([y[:-1], c1, m[:-1] / 2.0, (m[1:] - m[:-1]) / (6.0 * h)], axis=-1)
 
+    def _coef(self):
+        return self.coef() if self.coefficients is None else self.coefficients
+
     def _piece(self, t):
         k = jnp.clip(jnp.searchsorted(self.times, t, side="left") - 1, 0, self.times.shape[0] - 2)
         return k, t - self.times[k]
@@ -76,7 +87,7 @@ class Signal:
         if self.kind == "constant":
             return jnp.broadcast_to(self.values, jnp.shape(t)) + 0.0 * t
         k, s = self._piece(t)
-        c = self.coef()[k]
+        c = self._coef()[k]
         v = c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
         if self.kind == "steps":
             v = jnp.where(t == self.times[0], self.values[0], v)
@@ -87,7 +98,7 @@ class Signal:
         if self.kind == "constant":
             return 0.0 * t
         k, s = self._piece(t)
-        c = self.coef()[k]
+        c = self._coef()[k]
         return c[..., 1] + s * (2.0 * c[..., 2] + s * 3.0 * c[..., 3])
 
 

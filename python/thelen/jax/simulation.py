@@ -47,11 +47,12 @@ from collections import OrderedDict
 from typing import Any, Sequence
 
 import diffrax
+import optimistix
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, opensim2, opensim4
+from . import _checks, kinks, opensim2, opensim4
 from ._params import MuscleParams4, as_jax
 from .equilibrium import equilibrium_fiber_length
 from .signal import Signal, as_signal
@@ -61,8 +62,8 @@ __all__ = ["simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4"
 _INPUTS = ("activation", "fiber_length", "excitation", "mtu_length", "mtu_speed")
 SIM_OUTPUTS: tuple[str, ...] = _INPUTS + opensim2.OUTPUTS
 SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = _INPUTS + opensim4.OUTPUTS
-#: The step-size controller runs this many times tighter than the rtol and atol asked for (see above).
-KINK_FACTOR = 10.0
+#: Reverse mode's default number of checkpoints (one per step up to this many; see the module docstring).
+CHECKPOINTS = 10_000
 SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8, "kvaerno5": diffrax.Kvaerno5}
 
 
@@ -126,27 +127,39 @@ def _result_texts() -> dict[int, str]:
 _RESULT_TEXT = _result_texts()
 
 
-def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps):
+def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps, checkpoints):
     """One muscle: states at t and every quantity there (a dict), plus the solver's statistics."""
     module = opensim4 if isinstance(p, MuscleParams4) else opensim2
-    width = None if isinstance(p, MuscleParams4) else p.optimal_fiber_length * jnp.sin(p.pennation_angle_at_optimal)
+    exc, mtu = exc.prepared(), mtu.prepared()  # the pieces' coefficients once, not at every stage
 
-    def rhs(time, y, args):
-        a, lm = y[0], y[1]
-        da, dl = module.derivatives(p, exc(time), a, lm, mtu(time), mtu.derivative(time))
-        if width is not None:
-            # opensim2 at pennation pi/2 (lM <= w): the fiber never shortens below the muscle width (as the core)
-            dl = jnp.where((lm <= width) & (dl < 0.0), 0.0, dl)
-        return jnp.stack([da, dl])
+    def rhs(time, y, side):
+        da, dl, g = module.rates(p, exc(time), y[0], y[1], mtu(time), mtu.derivative(time), side=side)
+        return jnp.concatenate([jnp.stack([da, dl]), jax.lax.stop_gradient(g)])  # the tail: see kinks.KinkSolver
 
-    atol_y = jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]) / KINK_FACTOR
-    pid = diffrax.PIDController(rtol=rtol / KINK_FACTOR, atol=atol_y, pcoeff=0.3, icoeff=0.4)
-    controller = diffrax.ClipStepSizeController(pid, jump_ts=jumps) if jumps is not None else pid
-    adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    def switches(time, y2):
+        return module.rates(p, exc(time), y2[0], y2[1], mtu(time), mtu.derivative(time))[2]
+
+    g0 = jax.lax.stop_gradient(switches(t[0], jnp.stack([a0, l0])))
+    y0 = jnp.concatenate([jnp.stack([a0, l0]), g0])
+    scale = jnp.concatenate([jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]),
+                             jnp.ones(module.N_SWITCHES)])
+    norm = _states_norm
+    pid = diffrax.PIDController(rtol=rtol, atol=scale, pcoeff=0.3, icoeff=0.4, norm=norm)
+    controller = kinks.KinkController(pid)
+    if jumps is not None:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
+    # the stage loop as diffrax picks it for a bare solver under each adjoint (it cannot see through the wrapper)
+    scan_kind = "lax" if mode == "forward" else "bounded"
+    if solver == "kvaerno5":
+        inner = diffrax.Kvaerno5(scan_kind=scan_kind, root_finder=diffrax.VeryChord(rtol=rtol, atol=scale, norm=norm))
+    else:
+        inner = SOLVERS[solver](scan_kind=scan_kind)
+    # reverse mode: a checkpoint at every step up to `checkpoints` (see the module docstring)
+    adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint(checkpoints)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rhs), SOLVERS[solver](), t0=t[0], t1=t[-1], dt0=None, y0=jnp.stack([a0, l0]),
-        saveat=diffrax.SaveAt(ts=t), stepsize_controller=controller, max_steps=max_steps, adjoint=adjoint,
-        throw=False,
+        diffrax.ODETerm(rhs), kinks.KinkSolver(inner, switches), t0=t[0], t1=t[-1], dt0=None, y0=y0,
+        args=kinks.sides(g0), saveat=diffrax.SaveAt(ts=t, fn=_states), stepsize_controller=controller,
+        max_steps=max_steps, adjoint=adjoint, throw=False,
     )
     ys = jnp.where(jnp.isfinite(sol.ys), sol.ys, jnp.nan)
     a, lm = ys[:, 0], ys[:, 1]
@@ -156,6 +169,16 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
     data.update(out)
     st = sol.stats
     return data, st["num_steps"], st["num_accepted_steps"], st["num_rejected_steps"], jnp.asarray(sol.result._value)
+
+
+def _states(t, y, args):
+    """What is saved at the output times: the two states (not the switching functions)."""
+    return y[: kinks.N_STATES]
+
+
+def _states_norm(x):
+    """The error norm over the two states only (the switching functions carry no error)."""
+    return optimistix.rms_norm(x[: kinks.N_STATES])
 
 
 def simulate(
@@ -171,6 +194,7 @@ def simulate(
     solver: str = "tsit5",
     max_steps: int = 100_000,
     mode: str = "reverse",
+    checkpoints: int | None = None,
     on_failure: str = "raise",
     outputs: Sequence[str] | None = None,
 ) -> SimulationResult:
@@ -198,6 +222,10 @@ def simulate(
         raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
     if not (isinstance(max_steps, int) and not isinstance(max_steps, bool) and max_steps >= 1):
         raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    if checkpoints is None:
+        checkpoints = min(max_steps, CHECKPOINTS)
+    if not (isinstance(checkpoints, int) and not isinstance(checkpoints, bool) and 1 <= checkpoints <= max_steps):
+        raise ValueError(f"checkpoints must be an integer in [1, max_steps], got {checkpoints!r}")
     p = as_jax(params)
     t_concrete = _checks.is_concrete(t)
     if t_concrete:
@@ -229,7 +257,7 @@ def simulate(
         a0 = e(t[0]) if a0 is None else jnp.asarray(a0, dtype=jnp.float64)
         if l0 is None:
             l0 = equilibrium_fiber_length(p, a0, m(t[0]))
-        return _simulate_one(p, t, e, m, a0, jnp.asarray(l0, dtype=jnp.float64), rtol, atol, solver, max_steps, mode, jumps)
+        return _simulate_one(p, t, e, m, a0, jnp.asarray(l0, dtype=jnp.float64), rtol, atol, solver, max_steps, mode, jumps, checkpoints)
 
     if n is None:
         data, ns, na, nr, code = one(p, exc.values, mtu.values, initial_activation, initial_fiber_length)
