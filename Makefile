@@ -69,6 +69,7 @@ bench: setup
 	$(PY) benchmarks/bench_calls.py
 	$(PY) benchmarks/bench_trial.py
 	$(PY) benchmarks/bench_jax.py
+	$(PY) benchmarks/bench_fit.py --repeat 2
 	$(PY) benchmarks/bench_sweep.py
 
 clean:

@@ -25,10 +25,12 @@ Decisions:
   right singular vector), reports infinite standard errors and is never a
   success.
 * Status: ``"converged"`` (relative cost decrease or step below their
-  tolerances, or no step decreasing the cost while the Gauss-Newton step
-  changes every free value by less than 1e-6 relative, or by less than a
-  thousandth of its standard error: the minimum at the resolution of the
-  simulation, or of the data's noise), ``"max_iterations"`` (the best point found, not a success),
+  tolerances, or the Gauss-Newton step from the current point changes every
+  free value by less than 1e-6 relative, or by less than a thousandth of its
+  standard error: the minimum at the resolution of the simulation, or of
+  the data's noise; this is checked after every accepted step, so that the
+  fit does not spend simulations polishing the cost below the
+  simulation's own noise), ``"max_iterations"`` (the best point found, not a success),
   ``"not_identifiable"``, or ``"simulation_failed"`` (at the start).
 * float64: the fit switches JAX's float64 on for its own duration
   (``jax.enable_x64``), since it takes and returns NumPy values.
@@ -251,8 +253,8 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
 
     t_first = _time.perf_counter()
     # one compiled function returns the residuals and their Jacobian (forward mode, one column per
-    # free value): traced and compiled once per fit
-    jac_fn = jax.jit(jax.jacfwd(residual, has_aux=True))
+    # free value): traced and compiled once per fit, with XLA options local to it (_compile)
+    jac_fn = _compile(jax, jax.jacfwd(residual, has_aux=True), jnp.ones(len(free)))
     n_sim = 0
 
     def evaluate(x):
@@ -305,9 +307,31 @@ def _fit(jax, params, t, excitation, mtu_length, meas, free, bounds, w, a_given,
         if dc <= ftol or dx <= xtol or cost == 0.0:
             status = "converged"
             break
+        # the next Gauss-Newton step would change nothing that matters: stop without simulating it
+        if _stationary(J.T @ J, J.T @ r, cost, r.size):
+            status = "converged"
+            break
     out = _result(params, free, theta0, x, r, J, history, status, n_sim, meas, w, names, "", a_given, l_given)
     out.first_call_seconds = first_call_s
     return out
+
+
+#: XLA:CPU options of the fit's one compiled function (local to it: JAX's configuration is untouched).
+#: Measured (benchmarks/bench_fit.py): XLA's newer fusion emitters spend 3.5 s compiling the
+#: simulation with its Jacobian, the classic ones 1.6 s, and the compiled code runs as fast.
+CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+def _compile(jax, fn, x):
+    """``fn`` jitted and compiled for arguments like ``x``: on the CPU with CPU_COMPILER_OPTIONS
+    (where this jaxlib does not know them, with XLA's defaults), elsewhere with XLA's defaults."""
+    lowered = jax.jit(fn).lower(x)
+    if jax.default_backend() == "cpu":
+        try:
+            return lowered.compile(compiler_options=CPU_COMPILER_OPTIONS)
+        except Exception:  # pragma: no cover - a jaxlib without these options
+            pass
+    return lowered.compile()
 
 
 #: No step decreases the cost and the Gauss-Newton step would change no free value by more than this

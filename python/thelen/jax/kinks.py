@@ -49,6 +49,7 @@ from typing import Any, Callable
 
 import diffrax
 import equinox as eqx
+import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
 
@@ -59,6 +60,16 @@ __all__ = ["KinkSolver", "KinkController", "SWITCH_TOL", "N_STATES"]
 SWITCH_TOL = 1e-10
 #: The integrated states ahead of the switching functions: activation, fiber length.
 N_STATES = 2
+
+
+def switches_of(y):
+    """The switching functions in an integrated state (a, l, g_0 .. g_9, crossing)."""
+    return y[N_STATES:-1]
+
+
+def crossing_of(y):
+    """Where the step that ended in this state crossed a kink, as a fraction of the step (> 1: none)."""
+    return y[-1]
 
 
 def sides(g):
@@ -105,21 +116,29 @@ class KinkSolver(diffrax.AbstractAdaptiveSolver):
         return self.solver.error_order(terms)
 
     def init(self, terms, t0, t1, y0, args):
-        side = sides(y0[N_STATES:])
+        side = sides(switches_of(y0))
         return self.solver.init(terms, t0, t1, y0, side), side, jnp.asarray(False)
 
     def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
         inner, side, fresh = solver_state
+        # after a jump of the inputs the switching functions in the state are stale (u - a jumps with u)
+        g0 = jax.lax.cond(eqxi.unvmap_any(made_jump), lambda: jax.lax.stop_gradient(self.switches(t0, y0[:N_STATES])),
+                          lambda: switches_of(y0))
+        s0 = sides(g0)
+        side = jnp.where(s0 != 0.0, s0, side)
         y1, y_error, dense_info, inner, result = self.solver.step(terms, t0, t1, y0, side, inner, made_jump | fresh)
         if self.fsal:  # the last stage is the vector field at (t1, y1), whose tail is g there
-            g1 = inner[1][N_STATES:]
+            g1 = switches_of(inner[1])
         else:
             g1 = self.switches(t1, y1[:N_STATES])
         g1 = jax.lax.stop_gradient(g1)
-        y1 = jnp.concatenate([y1[:N_STATES], g1])
+        s1 = sides(g1)
+        # a crossing (beyond SWITCH_TOL on both sides): the secant estimate of where, as a fraction of the step
+        cross = (s0 != 0.0) & (s1 == -s0)
+        frac = jnp.min(jnp.where(cross, g0 / jnp.where(cross, g0 - g1, 1.0), 2.0))
+        y1 = jnp.concatenate([y1[:N_STATES], g1, frac[None]])
         if y_error is not None:
-            y_error = jnp.concatenate([y_error[:N_STATES], jnp.zeros_like(g1)])
-        s0, s1 = sides(y0[N_STATES:]), sides(g1)
+            y_error = jnp.concatenate([y_error[:N_STATES], jnp.zeros(y1.shape[0] - N_STATES, dtype=y1.dtype)])
         landed = (s0 != 0.0) & (s1 == 0.0)
         new_side = jnp.where(s1 != 0.0, s1, jnp.where(landed, -s0, side))
         return y1, y_error, dense_info, (inner, new_side, jnp.any(new_side != side)), result
@@ -131,6 +150,9 @@ class KinkSolver(diffrax.AbstractAdaptiveSolver):
 class _KinkState(eqx.Module):
     inner: Any
     h_free: Any  # the step the error control wanted when a kink first shortened it (0: none pending)
+    t_far: Any  # the far end of the bracket of the kink being located (inf: none) ...
+    g_far: Any  # ... the switching functions there ...
+    n_short: Any  # ... and how many steps have fallen short of it since (Illinois)
 
 
 class KinkController(diffrax.AbstractAdaptiveStepSizeController):
@@ -157,30 +179,44 @@ class KinkController(diffrax.AbstractAdaptiveStepSizeController):
 
     def init(self, terms, t0, t1, y0, dt0, args, func, error_order):
         t1, inner = self.controller.init(terms, t0, t1, y0, dt0, args, func, error_order)
-        return t1, _KinkState(inner, jnp.zeros((), dtype=jnp.result_type(t0)))
+        dtype = jnp.result_type(t0)
+        zero = jnp.zeros((), dtype=dtype)
+        return t1, _KinkState(inner, zero, zero + jnp.inf, jnp.zeros_like(switches_of(y0)), jnp.zeros((), dtype=jnp.int32))
 
     def adapt_step_size(self, t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state):
+        st = controller_state
         keep, next_t0, next_t1, made_jump, inner, result = self.controller.adapt_step_size(
-            t0, t1, y0, y1_candidate, args, y_error, error_order, controller_state.inner)
-        g0 = jax.lax.stop_gradient(y0[N_STATES:])
-        g1 = jax.lax.stop_gradient(y1_candidate[N_STATES:])
+            t0, t1, y0, y1_candidate, args, y_error, error_order, st.inner)
+        g0 = jax.lax.stop_gradient(switches_of(y0))
+        g1 = jax.lax.stop_gradient(switches_of(y1_candidate))
         s0, s1 = sides(g0), sides(g1)
         h = t1 - t0
         tiny = h <= 8.0 * jnp.finfo(jnp.result_type(t0)).eps * jnp.maximum(jnp.abs(t1), 1.0)
-        cross = (s0 != 0.0) & (s1 == -s0) & ~tiny
-        frac = jnp.min(jnp.where(cross, g0 / jnp.where(cross, g0 - g1, 1.0), 1.0))
-        any_cross = jnp.any(cross)
+        frac = jax.lax.stop_gradient(crossing_of(y1_candidate))
+        any_cross = (frac <= 1.0) & ~tiny
         t_kink = jax.lax.stop_gradient(t0 + jnp.clip(frac, 0.0, 1.0) * h)
         t_kink = jnp.maximum(t_kink, jnp.nextafter(t0, jnp.inf))
         # an acceptable step across a kink: rejected, redone to end at the crossing; a rejected one: clipped to it
         reject_kink = keep & any_cross
-        h_free = jnp.where(reject_kink & (controller_state.h_free == 0.0), h, controller_state.h_free)
-        inner = jax.tree_util.tree_map(lambda old, new: jnp.where(reject_kink, old, new), controller_state.inner, inner)
+        h_free = jnp.where(reject_kink & (st.h_free == 0.0), h, st.h_free)
+        inner = jax.tree_util.tree_map(lambda old, new: jnp.where(reject_kink, old, new), st.inner, inner)
         keep = keep & ~any_cross
         next_t0 = jnp.where(reject_kink, t0, next_t0)
         next_t1 = jnp.where(any_cross, jnp.minimum(jnp.where(reject_kink, t_kink, next_t1), t_kink), next_t1)
+        # a step accepted short of the kink being located: aim between its end and the bracket's far end
+        # (regula falsi with the Illinois halving of the far value each time a step falls short again)
+        g_far = st.g_far * jnp.where(st.n_short > 0, 0.5 ** st.n_short.astype(g1.dtype), 1.0)
+        aim_k = keep & jnp.isfinite(st.t_far) & (st.t_far > t1) & (s1 != 0.0) & (sides(st.g_far) == -s1)
+        aiming = jnp.any(aim_k)
+        frac_far = jnp.min(jnp.where(aim_k, g1 / jnp.where(aim_k, g1 - g_far, 1.0), 1.0))
+        aim = jax.lax.stop_gradient(t1 + jnp.clip(frac_far, 0.0, 1.0) * jnp.where(aiming, st.t_far - t1, 0.0))
+        next_t1 = jnp.where(aiming, jnp.minimum(next_t1, jnp.maximum(aim, jnp.nextafter(t1, jnp.inf))), next_t1)
         # an accepted step that landed on a kink: the next one as long as the error control wanted
         landed = keep & (h_free > 0.0) & jnp.any((s0 != 0.0) & (s1 == 0.0))
         next_t1 = jnp.where(landed, jnp.maximum(next_t1, next_t0 + h_free), next_t1)
-        h_free = jnp.where(keep & ~reject_kink & (landed | ~jnp.any(s1 == 0.0)), 0.0, h_free)
-        return keep, next_t0, next_t1, made_jump, _KinkState(inner, h_free), result
+        h_free = jnp.where(keep & (landed | ~jnp.any(s1 == 0.0)) & ~aiming, 0.0, h_free)
+        # the bracket: set by a crossing attempt, kept while aiming, dropped otherwise on acceptance
+        t_far = jnp.where(any_cross, t1, jnp.where(keep & ~aiming, jnp.inf, st.t_far))
+        g_far_new = jnp.where(any_cross, g1, st.g_far)
+        n_short = jnp.where(any_cross | (keep & ~aiming), 0, st.n_short + jnp.where(aiming, 1, 0)).astype(jnp.int32)
+        return keep, next_t0, next_t1, made_jump, _KinkState(inner, h_free, t_far, g_far_new, n_short), result

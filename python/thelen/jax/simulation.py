@@ -134,15 +134,15 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
 
     def rhs(time, y, side):
         da, dl, g = module.rates(p, exc(time), y[0], y[1], mtu(time), mtu.derivative(time), side=side)
-        return jnp.concatenate([jnp.stack([da, dl]), jax.lax.stop_gradient(g)])  # the tail: see kinks.KinkSolver
+        return jnp.concatenate([jnp.stack([da, dl]), jax.lax.stop_gradient(g), jnp.zeros(1)])  # the tail: see kinks.KinkSolver
 
     def switches(time, y2):
         return module.rates(p, exc(time), y2[0], y2[1], mtu(time), mtu.derivative(time))[2]
 
     g0 = jax.lax.stop_gradient(switches(t[0], jnp.stack([a0, l0])))
-    y0 = jnp.concatenate([jnp.stack([a0, l0]), g0])
+    y0 = jnp.concatenate([jnp.stack([a0, l0]), g0, jnp.full(1, 2.0)])  # (a, l, g, crossing): see kinks.KinkSolver
     scale = jnp.concatenate([jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]),
-                             jnp.ones(module.N_SWITCHES)])
+                             jnp.ones(module.N_SWITCHES + 1)])
     norm = _states_norm
     pid = diffrax.PIDController(rtol=rtol, atol=scale, pcoeff=0.3, icoeff=0.4, norm=norm)
     controller = kinks.KinkController(pid)
@@ -158,7 +158,7 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
     adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint(checkpoints)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rhs), kinks.KinkSolver(inner, switches), t0=t[0], t1=t[-1], dt0=None, y0=y0,
-        args=kinks.sides(g0), saveat=diffrax.SaveAt(ts=t, fn=_states), stepsize_controller=controller,
+        args=None, saveat=diffrax.SaveAt(ts=t, fn=_states), stepsize_controller=controller,
         max_steps=max_steps, adjoint=adjoint, throw=False,
     )
     ys = jnp.where(jnp.isfinite(sol.ys), sol.ys, jnp.nan)
