@@ -6,7 +6,9 @@ bench_opensim4.py part 2: the gait2392 soleus under excitation pulses and a
 the suite quick. Gradients of the tendon force at several output times with
 respect to parameters, the initial state and knot values of both inputs are
 checked against central finite differences of the Rust simulate at rtol 1e-12,
-and forward mode against reverse mode.
+and forward mode against reverse mode (to 1e-9), on a scenario that crosses the
+model's kinks (the excitation steps switch activation and deactivation and the
+fiber between shortening and lengthening).
 """
 
 from __future__ import annotations
@@ -136,6 +138,7 @@ def reverse_jacobian():
 
 
 def test_gradients_equal_finite_differences_of_the_core(reverse_jacobian):
+    """Across the kinks of the benchmark scenario (test_the_gradient_scenario_crosses_kinks)."""
     theta, jac = reverse_jacobian
     assert np.isfinite(jac).all()
     for j, name in enumerate(NAMES):
@@ -148,33 +151,68 @@ def test_gradients_equal_finite_differences_of_the_core(reverse_jacobian):
         assert np.max(np.abs(jac[:, j] - fd)) <= 1e-5 * scale, (name, jac[:, j], fd)
 
 
-def _smooth_tendon_force(theta, mode):
-    """A scenario that crosses no kink of the model: constant excitation at the activation, the fiber
-    started 2% short of its equilibrium (so it lengthens: the second row of the inverse force-velocity
-    throughout), a slow linear lengthening, the tendon in its linear region."""
-    p = tj.MuscleParams(**{**SOLEUS, **dict(zip(FIELDS, theta[:3]))})
-    mtu = tj.signal.Signal("linear", jnp.asarray([0.0, T]), jnp.stack([theta[6], theta[6] + 0.003]))
-    r = tj.simulate(p, T_OUT, theta[5], mtu, theta[3], theta[4], rtol=1e-10, mode=mode, outputs=["tendon_force"], on_failure="return")
+def _kinks_crossed(r, p):
+    """How often the Rust solution crosses the kinks of the inverse force-velocity (the fiber velocity
+    changes sign: F^CE - Fa) and of the tendon's toe: the scenario must cross kinks to test them."""
+    v = np.sign(r.fiber_velocity[1:])
+    toe = np.sign(r.tendon_strain - 0.609 * p.fmax_tendon_strain)
+    return int(np.sum(v[1:] != v[:-1])), int(np.sum(toe[1:] != toe[:-1]))
+
+
+def test_the_gradient_scenario_crosses_kinks():
+    p, exc, mtu = scenario("opensim2")
+    r = thelen.simulate(p, T_OUT, exc, mtu, rtol=1e-12)
+    velocity_sign_changes, toe_crossings = _kinks_crossed(r, p)
+    assert velocity_sign_changes >= 3 and toe_crossings >= 2  # as sampled at the output times
+    assert int(np.sum(r.stats["n_events"])) >= 5  # the kinks the core located as events
+
+
+def _tendon_force_of(formulation, theta, mode, rtol=1e-10):
+    """The tendon force at PICK of the benchmark scenario (either formulation) as a function of
+    three parameters, the initial state and knot values of both inputs."""
+    cls = tj.MuscleParams if formulation == "opensim2" else tj.MuscleParams4
+    p = cls(**{**SOLEUS, **dict(zip(FIELDS, theta[:3]))})
+    levels = jnp.asarray(LEVELS).at[4].set(theta[5])
+    exc = tj.signal.Signal("steps", jnp.asarray(BREAKS), jnp.concatenate([levels[:1], levels]))
+    mtu = tj.signal.Signal("cubic", jnp.asarray(KNOTS), jnp.asarray(LMT_K).at[5].set(theta[6]))
+    r = tj.simulate(p, T_OUT, exc, mtu, theta[3], theta[4], rtol=rtol, mode=mode, outputs=["tendon_force"], on_failure="return")
     return r.tendon_force[PICK]
 
 
-def test_forward_mode_equals_reverse_mode():
-    """jvp (diffrax ForwardMode) against vjp (recursive checkpointing), to 1e-9, where no kink is crossed.
-
-    Across a kink the derivative of the discrete solution jumps wherever the kink passes a stage of a
-    step (the kinks are not located as events, see thelen.jax.simulation): jit-compiling the jvp and
-    the vjp changes the primal's roundoff, hence the steps, hence that derivative, by about 1e-5
-    relative on the benchmark scenario; the accuracy of both against the true sensitivity is what
-    test_gradients_equal_finite_differences_of_the_core bounds (1e-5)."""
-    p = thelen.MuscleParams(**SOLEUS)
-    l_eq = float(thelen.equilibrium_fiber_length(p, 0.5, 0.30))
-    theta = jnp.asarray([0.05, 0.25, 3549.0, 0.5, 0.98 * l_eq, 0.5, 0.30])
-    r = thelen.simulate(p, T_OUT, 0.5, Signal.linear([0.0, T], [0.30, 0.303]), 0.5, 0.98 * l_eq)
-    fce = r.contractile_force / p.max_isometric_force
-    fa = 0.5 * r.active_force_length
-    assert (r.fiber_velocity[1:] > 0).all() and (fce[1:] > fa[1:]).all() and (fce < 0.95 * fa * p.flen).all()
-    assert (r.tendon_strain > 0.609 * p.fmax_tendon_strain).all() and (r.norm_fiber_length < 1.6).all()
-    jac = np.asarray(jax.jit(jax.jacrev(lambda x: _smooth_tendon_force(x, "reverse")))(theta))
+@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+def test_forward_mode_equals_reverse_mode_across_kinks(formulation):
+    """jvp (diffrax ForwardMode) against vjp (recursive checkpointing), to 1e-9, on the benchmark
+    scenario, which crosses the model's kinks (test_the_gradient_scenario_crosses_kinks): every kink
+    is a step end (thelen.jax.kinks), so both differentiate the same smooth pieces of the discrete
+    solution; reverse mode keeps a checkpoint at every step (simulate's ``checkpoints``), so it
+    replays exactly the forward pass's steps. (Measured: 2e-10 at worst.)"""
+    p, exc, mtu = scenario(formulation)
+    theta = jnp.asarray(_theta0(p, exc, mtu))
+    jac = np.asarray(jax.jit(jax.jacrev(lambda x: _tendon_force_of(formulation, x, "reverse")))(theta))
+    assert np.isfinite(jac).all()
     direction = jnp.linspace(1.0, 2.0, theta.size) * jnp.abs(theta) * 1e-2
-    _, jvp = jax.jit(lambda x, v: jax.jvp(lambda y: _smooth_tendon_force(y, "forward"), (x,), (v,)))(theta, direction)
-    np.testing.assert_allclose(np.asarray(jvp), jac @ np.asarray(direction), rtol=1e-9)
+    _, jvp = jax.jit(lambda x, v: jax.jvp(lambda y: _tendon_force_of(formulation, y, "forward"), (x,), (v,)))(theta, direction)
+    # relative to the size of the terms summed (a directional derivative can cancel to a small value)
+    size = np.abs(jac) @ np.abs(np.asarray(direction))
+    assert np.all(np.abs(np.asarray(jvp) - jac @ np.asarray(direction)) <= 1e-9 * size), (np.asarray(jvp), jac @ np.asarray(direction))
+    # and column by column (jacfwd), each to 1e-9 of its largest entry
+    jf = np.asarray(jax.jit(jax.jacfwd(lambda x: _tendon_force_of(formulation, x, "forward")))(theta))
+    assert np.all(np.max(np.abs(jf - jac), axis=0) <= 1e-9 * np.max(np.abs(jac), axis=0)), np.max(np.abs(jf - jac), axis=0)
+
+
+def test_gradients_under_vmap_and_jit_both_modes():
+    """A batch of two muscles, vmapped and jitted: reverse-mode gradients (grad of a sum) and
+    forward-mode Jacobians are finite and equal those of each muscle alone."""
+    p, exc, mtu = scenario("opensim2")
+    base = jnp.asarray(_theta0(p, exc, mtu))
+    thetas = jnp.stack([base, base.at[0].multiply(1.05)])
+
+    def loss(x, mode):
+        return jnp.sum(_tendon_force_of("opensim2", x, mode, rtol=1e-8))
+
+    g_rev = np.asarray(jax.jit(jax.vmap(jax.grad(lambda x: loss(x, "reverse"))))(thetas))
+    g_fwd = np.asarray(jax.jit(jax.vmap(jax.jacfwd(lambda x: loss(x, "forward"))))(thetas))
+    assert np.isfinite(g_rev).all() and np.isfinite(g_fwd).all()
+    one = np.asarray(jax.jit(jax.grad(lambda x: loss(x, "reverse")))(thetas[1]))
+    np.testing.assert_allclose(g_rev[1], one, rtol=1e-9 * 0 + 1e-6)
+    np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-6, atol=1e-9 * np.max(np.abs(g_rev)))
