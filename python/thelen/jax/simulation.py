@@ -14,30 +14,44 @@ Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
   linear length, a knot of a cubic one) is a jump time of diffrax's
   ``ClipStepSizeController``: a step ends just before it and the next starts
   just after, so no step straddles a jump of the inputs or of their slope.
-* The model's kinks (docs/model.md and docs/opensim4.md list them; the core
-  locates them as events, ``crates/thelen/src/simulate.rs``): here they are
-  left to the error controller. A kink inside a step makes that step's error
-  estimate large, so the step is rejected and shortened until its error is
-  below the tolerance again; the cost is a few rejected steps per crossing,
-  but the error estimate of a step across a kink is not reliable: on the
-  benchmark scenarios (0.3 s of the soleus, tests/test_jax_simulate.py) the
-  controller run at the user's rtol 1e-10 left errors of 2e-8 to 9e-7 of the
-  peak tendon force against the core (events on, rtol 1e-12), depending on
-  the solver and atol. So the controller runs ``KINK_FACTOR`` (10) times
-  tighter than asked (rtol/10, atol/10): at rtol 1e-10 the errors are then
-  6e-9 to 1.3e-8 (tsit5, dopri5, both formulations), about 1.5 times the
-  steps. (dopri8 at the plain rtol 1e-10 reaches 2e-9 in half the steps;
-  it is offered as ``solver="dopri8"``.) This keeps the solution a
-  differentiable function of the inputs (root-finding events would add a
-  second nondifferentiable mechanism for no gain in accuracy at the
-  tolerances of interest).
+* The model's kinks (docs/model.md and docs/opensim4.md list them) are
+  located as the core locates them (``crates/thelen/src/simulate.rs``): no
+  accepted step straddles one, to SWITCH_TOL (1e-10) in the switching
+  functions' natural units. ``thelen.jax.kinks`` does it with two wrappers
+  of diffrax's pieces: the solver freezes each step's branches to the side
+  of every kink its start is on (``opensim2.rates``/``opensim4.rates`` with
+  ``side``), so that every stage of a step, those at its ends included,
+  evaluates one smooth branch; the step-size controller rejects a step
+  that takes a switching function across zero and re-proposes it to end at
+  the crossing (secant, then regula falsi), so the next step starts on the
+  kink, on the new side. The alternative, diffrax's events with a restart
+  per kink, was not taken: it ends the solve at each event (a Python loop
+  of solves of unknown count cannot run under ``jit``/``vmap``).
+  Measured on the benchmark scenarios (0.3 s of the soleus, against the
+  core with events on at rtol 1e-12), at rtol 1e-10: before (the kinks
+  left to the error controller, which had to run 10x tighter than asked
+  because its error estimate across a kink is unreliable) 5.7e-9..1.8e-8
+  of the peak tendon force in 727..840 steps; now, at the plain rtol,
+  5.3e-10..9.6e-10 in 497..556 steps (tsit5, dopri5, both formulations).
+  The cost of a crossing is about 4 step attempts.
 
 Gradients: reverse mode (``jax.grad``, ``jax.vjp``) by diffrax's recursive
 checkpointing (default, ``mode="reverse"``); forward mode (``jax.jvp``,
 ``jax.jacfwd``) needs ``mode="forward"``. Both differentiate the discrete
-solution (discretize-then-optimize), so they agree with each other to
-roundoff and with finite differences of an accurate solution to about the
-tolerance.
+solution (discretize-then-optimize; every time the controllers choose is
+``stop_gradient``-ed). Since the right-hand side is continuous at a kink
+the exact sensitivity has no jump there, and with every kink a step end no
+stage uses the Jacobian of the wrong branch, so both agree with central
+differences of the core to 1e-7 at rtol 1e-10 (tested to 1e-5). Forward
+and reverse mode agree to 1e-9 across kinks (tested; measured 2e-10) when
+reverse mode replays exactly the forward pass's steps: the step decisions
+(accept or reject, landed or not) are thresholds, and a recomputation
+compiled differently by XLA can round across one and take other steps
+(that, not the kinks, was what left the two ~1e-5 apart before). So
+reverse mode keeps a checkpoint at every step, up to ``checkpoints``
+steps (default ``min(max_steps, 10_000)``; about 4 KB per step and muscle
+while differentiating); beyond them it recomputes between checkpoints and
+the agreement may fall to the tolerance's.
 """
 
 from __future__ import annotations
@@ -205,7 +219,8 @@ def simulate(
     samples on ``t``; ``initial_activation``: default the excitation at t[0];
     ``initial_fiber_length``: default the equilibrium (differentiable, ``thelen.jax.equilibrium``).
     ``solver``: ``"tsit5"``, ``"dopri5"``, ``"dopri8"`` or ``"kvaerno5"``; ``mode``: ``"reverse"``
-    or ``"forward"`` (for ``jax.jvp``/``jacfwd``). ``on_failure="raise"`` raises SimulationError
+    or ``"forward"`` (for ``jax.jvp``/``jacfwd``); ``checkpoints``: reverse mode's (see the module
+    docstring; default ``min(max_steps, CHECKPOINTS)``). ``on_failure="raise"`` raises SimulationError
     on a concrete failed result (under ``jit`` see ``result_code``).
     """
     _checks.require_x64()
