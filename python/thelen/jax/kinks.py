@@ -162,16 +162,16 @@ class KinkController(diffrax.AbstractAdaptiveStepSizeController):
 
     controller: diffrax.AbstractAdaptiveStepSizeController
 
-    @property
-    def rtol(self):
+    @property  # type: ignore[misc]
+    def rtol(self):  # a property over diffrax's abstract field, as its ClipStepSizeController has
         return self.controller.rtol
 
-    @property
-    def atol(self):
+    @property  # type: ignore[misc]
+    def atol(self):  # a property over diffrax's abstract field, as its ClipStepSizeController
         return self.controller.atol
 
-    @property
-    def norm(self):  # pyright: ignore[reportIncompatibleMethodOverride]
+    @property  # type: ignore[misc]
+    def norm(self):  # as rtol
         return self.controller.norm
 
     def wrap(self, direction):

@@ -436,7 +436,6 @@ def rates(params, excitation, activation, fiber_length, mtu_length, mtu_speed=0.
     amin = p.minimum_activation
     a = jnp.where(_pick(side, 8, a_state > 1.0), 1.0, jnp.where(~_pick(side, 7, ~(a_state < amin)), amin, a_state))
     # §3: the fiber-length clamp (kink 9) and the pennation
-    h = parallelogram_height(l0, a0)
     lmin = minimum_fiber_length(l0, a0, pm)
     below_min = ~_pick(side, 9, ~(l_state < lmin))
     lm = jnp.where(below_min, lmin, l_state)

@@ -79,8 +79,22 @@ class Signal:
         return self.coef() if self.coefficients is None else self.coefficients
 
     def _piece(self, t):
-        k = jnp.clip(jnp.searchsorted(self.times, t, side="left") - 1, 0, self.times.shape[0] - 2)
+        # a few hundred knots: compare with all of them (no loop in the graph, cheaper to trace and
+        # compile than the default binary search, which is left for long signals)
+        method = "compare_all" if self.times.shape[0] <= 256 else "scan"
+        k = jnp.clip(jnp.searchsorted(self.times, t, side="left", method=method) - 1, 0, self.times.shape[0] - 2)
         return k, t - self.times[k]
+
+    def value_and_derivative(self, t):
+        """(value, derivative) at t, as ``self(t), self.derivative(t)`` with one look-up of the piece."""
+        if self.kind == "constant":
+            return self(t), self.derivative(t)
+        k, s = self._piece(t)
+        c = self._coef()[k]
+        v = c[..., 0] + s * (c[..., 1] + s * (c[..., 2] + s * c[..., 3]))
+        if self.kind == "steps":
+            v = jnp.where(t == self.times[0], self.values[0], v)
+        return v, c[..., 1] + s * (2.0 * c[..., 2] + s * 3.0 * c[..., 3])
 
     def __call__(self, t):
         """The value at t (t in the span; piece (t_i, t_i+1] as ``thelen.Signal``)."""

@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 import diffrax
 import optimistix
@@ -147,11 +147,13 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
     exc, mtu = exc.prepared(), mtu.prepared()  # the pieces' coefficients once, not at every stage
 
     def rhs(time, y, side):
-        da, dl, g = module.rates(p, exc(time), y[0], y[1], mtu(time), mtu.derivative(time), side=side)
+        lmt, vmt = mtu.value_and_derivative(time)
+        da, dl, g = module.rates(p, exc(time), y[0], y[1], lmt, vmt, side=side)
         return jnp.concatenate([jnp.stack([da, dl]), jax.lax.stop_gradient(g), jnp.zeros(1)])  # the tail: see kinks.KinkSolver
 
     def switches(time, y2):
-        return module.rates(p, exc(time), y2[0], y2[1], mtu(time), mtu.derivative(time))[2]
+        lmt, vmt = mtu.value_and_derivative(time)
+        return module.rates(p, exc(time), y2[0], y2[1], lmt, vmt)[2]
 
     g0 = jax.lax.stop_gradient(switches(t[0], jnp.stack([a0, l0])))
     y0 = jnp.concatenate([jnp.stack([a0, l0]), g0, jnp.full(1, 2.0)])  # (a, l, g, crossing): see kinks.KinkSolver
@@ -159,13 +161,13 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
                              jnp.ones(module.N_SWITCHES + 1)])
     norm = _states_norm
     pid = diffrax.PIDController(rtol=rtol, atol=scale, pcoeff=0.3, icoeff=0.4, norm=norm)
-    controller = kinks.KinkController(pid)
+    controller = kinks.KinkController(pid)  # type: ignore[call-arg, arg-type]  # diffrax's fields, read through properties
     if jumps is not None:
         controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     # the stage loop as diffrax picks it for a bare solver under each adjoint (it cannot see through the wrapper)
-    scan_kind = "lax" if mode == "forward" else "bounded"
+    scan_kind: Literal["lax", "bounded"] = "lax" if mode == "forward" else "bounded"
     if solver == "kvaerno5":
-        inner = diffrax.Kvaerno5(scan_kind=scan_kind, root_finder=diffrax.VeryChord(rtol=rtol, atol=scale, norm=norm))
+        inner = diffrax.Kvaerno5(scan_kind=scan_kind, root_finder=diffrax.VeryChord(rtol=rtol, atol=scale, norm=norm))  # type: ignore[arg-type]  # per-state atol
     else:
         inner = SOLVERS[solver](scan_kind=scan_kind)
     # reverse mode: a checkpoint at every step up to `checkpoints` (see the module docstring)
