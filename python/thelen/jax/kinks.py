@@ -9,9 +9,11 @@ keep every accepted step on one smooth piece, as the core's event location
 does:
 
 * :class:`KinkSolver` wraps a Runge-Kutta solver. The integrated state is
-  (a, l, g_0 .. g_9): after each step it writes the switching functions at
-  the step's end into the state (they are constant in between; their
-  derivatives are zero and carry no gradient), and it freezes the branches
+  (a, l, g_0 .. g_9, c): after each step it writes the switching functions
+  at the step's end into the state (taken from the last stage of a
+  first-same-as-last solver: no extra evaluation; they carry no gradient),
+  with c the secant estimate of where in the step a switching function
+  crossed zero (a fraction of the step; 2 for none), and it freezes the branches
   of each step (the ``side`` argument of ``rates``) to the side of every
   kink that the state at the step's start is on, so that every stage of a
   step, including those at its two ends, evaluates one smooth branch. A
@@ -21,13 +23,18 @@ does:
   whenever a side changes, so that its derivative is the new branch's.
   A switching function within SWITCH_TOL of zero has no side of its own
   (the state is on the kink to that tolerance): the side stays as it was.
+  After a jump of the inputs (an excitation step) the switching functions
+  in the state are stale (u - a jumps with u): the step evaluates them
+  anew at its start.
 * :class:`KinkController` wraps the error controller. When a step that the
   error control would accept takes a switching function from one side to
   the other (beyond SWITCH_TOL), it rejects the step and proposes one
-  ending at the secant estimate of the crossing (linear in g between the
-  step's two ends); a step that falls short is accepted and the next one
-  aims again from closer, one that overshoots is rejected and shortened
-  again, until a step ends within SWITCH_TOL of the kink. Steps rejected by
+  ending at the solver's secant estimate of the crossing (linear in g
+  between the step's two ends); a step that falls short is accepted and the
+  next one aims between its end and the far end of the bracket (regula
+  falsi, with the Illinois halving when steps fall short again), one that
+  overshoots is rejected and shortened again, until a step ends within
+  SWITCH_TOL of the kink (measured: about 4 attempts per crossing). Steps rejected by
   the error control are also clipped to the crossing. After a landing the
   next step is proposed no shorter than the one the error control had
   wanted before the kink intervened (so a kink does not make the step size
