@@ -83,6 +83,10 @@ def test_simulate_bad_arguments():
         tj.simulate(p, T_OUT[::-1], exc, mtu)
     with pytest.raises(ValueError, match="outputs"):
         tj.simulate(p, T_OUT, exc, mtu, outputs=["tendon_forse"])
+    with pytest.raises(ValueError, match="checkpoints"):
+        tj.simulate(p, T_OUT, exc, mtu, checkpoints=0)
+    with pytest.raises(ValueError, match="checkpoints"):
+        tj.simulate(p, T_OUT, exc, mtu, max_steps=10, checkpoints=11)
 
 
 def test_simulate_reports_failure():
