@@ -59,6 +59,7 @@ import equinox as eqx
 import equinox.internal as eqxi
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["KinkSolver", "KinkController", "SWITCH_TOL", "N_STATES"]
 
@@ -95,6 +96,15 @@ class KinkSolver(diffrax.AbstractAdaptiveSolver):
 
     solver: diffrax.AbstractAdaptiveSolver
     switches: Callable[[Any, Any], Any] = eqx.field(static=True)
+
+    @property
+    def stage_times(self):
+        """The stages' times as fractions of the step (0 first), or None where the solver has no tableau."""
+        tab = getattr(self.solver, "tableau", None)
+        c = getattr(tab, "c", None)
+        if c is None:
+            return None
+        return np.concatenate([[0.0], np.asarray(c, dtype=float)])
 
     @property
     def fsal(self) -> bool:
@@ -143,6 +153,17 @@ class KinkSolver(diffrax.AbstractAdaptiveSolver):
         # a crossing (beyond SWITCH_TOL on both sides): the secant estimate of where, as a fraction of the step
         cross = (s0 != 0.0) & (s1 == -s0)
         frac = jnp.min(jnp.where(cross, g0 / jnp.where(cross, g0 - g1, 1.0), 2.0))
+        # ... also at the stages (the tails of their increments are h g there): a switching function
+        # that crosses and comes back within a step would otherwise leave the whole step on the
+        # frozen branch past its kink
+        c = self.stage_times
+        if c is not None and isinstance(dense_info, dict) and "k" in dense_info:
+            h = t1 - t0
+            gs = jax.lax.stop_gradient(switches_of(dense_info["k"].T).T) / jnp.where(h > 0, h, 1.0)  # (stages, n)
+            at = (s0 != 0.0) & (sides(gs) == -s0)  # (stages, n)
+            ci = jnp.asarray(c, dtype=g0.dtype)[:, None]
+            f_stage = ci * g0 / jnp.where(at, g0 - gs, 1.0)
+            frac = jnp.minimum(frac, jnp.min(jnp.where(at, f_stage, 2.0)))
         y1 = jnp.concatenate([y1[:N_STATES], g1, frac[None]])
         if y_error is not None:
             y_error = jnp.concatenate([y_error[:N_STATES], jnp.zeros(y1.shape[0] - N_STATES, dtype=y1.dtype)])
