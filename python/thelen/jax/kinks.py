@@ -160,8 +160,10 @@ class KinkSolver(diffrax.AbstractAdaptiveSolver):
         if c is not None and isinstance(dense_info, dict) and "k" in dense_info:
             h = t1 - t0
             gs = jax.lax.stop_gradient(switches_of(dense_info["k"].T).T) / jnp.where(h > 0, h, 1.0)  # (stages, n)
-            at = (s0 != 0.0) & (sides(gs) == -s0)  # (stages, n)
             ci = jnp.asarray(c, dtype=g0.dtype)[:, None]
+            # the inner stages only: those at the step's end see the end's state to its local error,
+            # and its crossing is the end's (a decision on that difference would hang on roundoff)
+            at = (s0 != 0.0) & (sides(gs) == -s0) & (ci > 0.0) & (ci < 1.0)  # (stages, n)
             f_stage = ci * g0 / jnp.where(at, g0 - gs, 1.0)
             frac = jnp.minimum(frac, jnp.min(jnp.where(at, f_stage, 2.0)))
         y1 = jnp.concatenate([y1[:N_STATES], g1, frac[None]])
