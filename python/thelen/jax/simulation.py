@@ -32,7 +32,7 @@ Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
   left to the error controller, which had to run 10x tighter than asked
   because its error estimate across a kink is unreliable) 5.7e-9..1.8e-8
   of the peak tendon force in 727..840 steps; now, at the plain rtol,
-  6.0e-10..9.4e-10 in 505..568 steps (tsit5, dopri5, both formulations).
+  5.9e-10..9.1e-10 in 502..561 steps (tsit5, dopri5, both formulations).
   A crossing is looked for at the step's end and at its stages (a
   switching function that crossed and came back within one step would
   otherwise leave the step on a frozen branch past its kink: on one of
