@@ -14,44 +14,63 @@ Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
   linear length, a knot of a cubic one) is a jump time of diffrax's
   ``ClipStepSizeController``: a step ends just before it and the next starts
   just after, so no step straddles a jump of the inputs or of their slope.
-* The model's kinks (docs/model.md and docs/opensim4.md list them; the core
-  locates them as events, ``crates/thelen/src/simulate.rs``): here they are
-  left to the error controller. A kink inside a step makes that step's error
-  estimate large, so the step is rejected and shortened until its error is
-  below the tolerance again; the cost is a few rejected steps per crossing,
-  but the error estimate of a step across a kink is not reliable: on the
-  benchmark scenarios (0.3 s of the soleus, tests/test_jax_simulate.py) the
-  controller run at the user's rtol 1e-10 left errors of 2e-8 to 9e-7 of the
-  peak tendon force against the core (events on, rtol 1e-12), depending on
-  the solver and atol. So the controller runs ``KINK_FACTOR`` (10) times
-  tighter than asked (rtol/10, atol/10): at rtol 1e-10 the errors are then
-  6e-9 to 1.3e-8 (tsit5, dopri5, both formulations), about 1.5 times the
-  steps. (dopri8 at the plain rtol 1e-10 reaches 2e-9 in half the steps;
-  it is offered as ``solver="dopri8"``.) This keeps the solution a
-  differentiable function of the inputs (root-finding events would add a
-  second nondifferentiable mechanism for no gain in accuracy at the
-  tolerances of interest).
+* The model's kinks (docs/model.md and docs/opensim4.md list them) are
+  located as the core locates them (``crates/thelen/src/simulate.rs``): no
+  accepted step straddles one, to SWITCH_TOL (1e-10) in the switching
+  functions' natural units. ``thelen.jax.kinks`` does it with two wrappers
+  of diffrax's pieces: the solver freezes each step's branches to the side
+  of every kink its start is on (``opensim2.rates``/``opensim4.rates`` with
+  ``side``), so that every stage of a step, those at its ends included,
+  evaluates one smooth branch; the step-size controller rejects a step
+  that takes a switching function across zero and re-proposes it to end at
+  the crossing (secant, then regula falsi), so the next step starts on the
+  kink, on the new side. The alternative, diffrax's events with a restart
+  per kink, was not taken: it ends the solve at each event (a Python loop
+  of solves of unknown count cannot run under ``jit``/``vmap``).
+  Measured on the benchmark scenarios (0.3 s of the soleus, against the
+  core with events on at rtol 1e-12), at rtol 1e-10: before (the kinks
+  left to the error controller, which had to run 10x tighter than asked
+  because its error estimate across a kink is unreliable) 5.7e-9..1.8e-8
+  of the peak tendon force in 727..840 steps; now, at the plain rtol,
+  5.9e-10..9.1e-10 in 502..561 steps (tsit5, dopri5, both formulations).
+  A crossing is looked for at the step's end and at its stages (a
+  switching function that crossed and came back within one step would
+  otherwise leave the step on a frozen branch past its kink: on one of
+  bench_jax's 10,000 random muscles at rtol 1e-6 that had cost 0.11 F0).
+  The cost of a crossing is about 4 step attempts.
 
 Gradients: reverse mode (``jax.grad``, ``jax.vjp``) by diffrax's recursive
 checkpointing (default, ``mode="reverse"``); forward mode (``jax.jvp``,
 ``jax.jacfwd``) needs ``mode="forward"``. Both differentiate the discrete
-solution (discretize-then-optimize), so they agree with each other to
-roundoff and with finite differences of an accurate solution to about the
-tolerance.
+solution (discretize-then-optimize; every time the controllers choose is
+``stop_gradient``-ed). Since the right-hand side is continuous at a kink
+the exact sensitivity has no jump there, and with every kink a step end no
+stage uses the Jacobian of the wrong branch, so both agree with central
+differences of the core to 1e-7 at rtol 1e-10 (tested to 1e-5). Forward
+and reverse mode agree to 1e-9 across kinks (tested; measured 2e-10) when
+reverse mode replays exactly the forward pass's steps: the step decisions
+(accept or reject, landed or not) are thresholds, and a recomputation
+compiled differently by XLA can round across one and take other steps
+(that, not the kinks, was what left the two ~1e-5 apart before). So
+reverse mode keeps a checkpoint at every step, up to ``checkpoints``
+steps (default ``min(max_steps, 10_000)``; about 4 KB per step and muscle
+while differentiating); beyond them it recomputes between checkpoints and
+the agreement may fall to the tolerance's.
 """
 
 from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from typing import Any, Sequence
+from typing import Any, Literal, Sequence
 
 import diffrax
+import optimistix
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, opensim2, opensim4
+from . import _checks, kinks, opensim2, opensim4
 from ._params import MuscleParams4, as_jax
 from .equilibrium import equilibrium_fiber_length
 from .signal import Signal, as_signal
@@ -61,8 +80,8 @@ __all__ = ["simulate", "SimulationResult", "SIM_OUTPUTS", "SIM_OUTPUTS_OPENSIM4"
 _INPUTS = ("activation", "fiber_length", "excitation", "mtu_length", "mtu_speed")
 SIM_OUTPUTS: tuple[str, ...] = _INPUTS + opensim2.OUTPUTS
 SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = _INPUTS + opensim4.OUTPUTS
-#: The step-size controller runs this many times tighter than the rtol and atol asked for (see above).
-KINK_FACTOR = 10.0
+#: Reverse mode's default number of checkpoints (one per step up to this many; see the module docstring).
+CHECKPOINTS = 10_000
 SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8, "kvaerno5": diffrax.Kvaerno5}
 
 
@@ -126,27 +145,41 @@ def _result_texts() -> dict[int, str]:
 _RESULT_TEXT = _result_texts()
 
 
-def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps):
+def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps, checkpoints):
     """One muscle: states at t and every quantity there (a dict), plus the solver's statistics."""
     module = opensim4 if isinstance(p, MuscleParams4) else opensim2
-    width = None if isinstance(p, MuscleParams4) else p.optimal_fiber_length * jnp.sin(p.pennation_angle_at_optimal)
+    exc, mtu = exc.prepared(), mtu.prepared()  # the pieces' coefficients once, not at every stage
 
-    def rhs(time, y, args):
-        a, lm = y[0], y[1]
-        da, dl = module.derivatives(p, exc(time), a, lm, mtu(time), mtu.derivative(time))
-        if width is not None:
-            # opensim2 at pennation pi/2 (lM <= w): the fiber never shortens below the muscle width (as the core)
-            dl = jnp.where((lm <= width) & (dl < 0.0), 0.0, dl)
-        return jnp.stack([da, dl])
+    def rhs(time, y, side):
+        lmt, vmt = mtu.value_and_derivative(time)
+        da, dl, g = module.rates(p, exc(time), y[0], y[1], lmt, vmt, side=side)
+        return jnp.concatenate([jnp.stack([da, dl]), jax.lax.stop_gradient(g), jnp.zeros(1)])  # the tail: see kinks.KinkSolver
 
-    atol_y = jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]) / KINK_FACTOR
-    pid = diffrax.PIDController(rtol=rtol / KINK_FACTOR, atol=atol_y, pcoeff=0.3, icoeff=0.4)
-    controller = diffrax.ClipStepSizeController(pid, jump_ts=jumps) if jumps is not None else pid
-    adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint()
+    def switches(time, y2):
+        lmt, vmt = mtu.value_and_derivative(time)
+        return module.rates(p, exc(time), y2[0], y2[1], lmt, vmt)[2]
+
+    g0 = jax.lax.stop_gradient(switches(t[0], jnp.stack([a0, l0])))
+    y0 = jnp.concatenate([jnp.stack([a0, l0]), g0, jnp.full(1, 2.0)])  # (a, l, g, crossing): see kinks.KinkSolver
+    scale = jnp.concatenate([jnp.stack([jnp.asarray(atol, dtype=jnp.float64), atol * p.optimal_fiber_length]),
+                             jnp.ones(module.N_SWITCHES + 1)])
+    norm = _states_norm
+    pid = diffrax.PIDController(rtol=rtol, atol=scale, pcoeff=0.3, icoeff=0.4, norm=norm)
+    controller = kinks.KinkController(pid)  # type: ignore[call-arg, arg-type]  # diffrax's fields, read through properties
+    if jumps is not None:
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
+    # the stage loop as diffrax picks it for a bare solver under each adjoint (it cannot see through the wrapper)
+    scan_kind: Literal["lax", "bounded"] = "lax" if mode == "forward" else "bounded"
+    if solver == "kvaerno5":
+        inner = diffrax.Kvaerno5(scan_kind=scan_kind, root_finder=diffrax.VeryChord(rtol=rtol, atol=scale, norm=norm))  # type: ignore[arg-type]  # per-state atol
+    else:
+        inner = SOLVERS[solver](scan_kind=scan_kind)
+    # reverse mode: a checkpoint at every step up to `checkpoints` (see the module docstring)
+    adjoint = diffrax.ForwardMode() if mode == "forward" else diffrax.RecursiveCheckpointAdjoint(checkpoints)
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(rhs), SOLVERS[solver](), t0=t[0], t1=t[-1], dt0=None, y0=jnp.stack([a0, l0]),
-        saveat=diffrax.SaveAt(ts=t), stepsize_controller=controller, max_steps=max_steps, adjoint=adjoint,
-        throw=False,
+        diffrax.ODETerm(rhs), kinks.KinkSolver(inner, switches), t0=t[0], t1=t[-1], dt0=None, y0=y0,
+        args=None, saveat=diffrax.SaveAt(ts=t, fn=_states), stepsize_controller=controller,
+        max_steps=max_steps, adjoint=adjoint, throw=False,
     )
     ys = jnp.where(jnp.isfinite(sol.ys), sol.ys, jnp.nan)
     a, lm = ys[:, 0], ys[:, 1]
@@ -156,6 +189,16 @@ def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, ma
     data.update(out)
     st = sol.stats
     return data, st["num_steps"], st["num_accepted_steps"], st["num_rejected_steps"], jnp.asarray(sol.result._value)
+
+
+def _states(t, y, args):
+    """What is saved at the output times: the two states (not the switching functions)."""
+    return y[: kinks.N_STATES]
+
+
+def _states_norm(x):
+    """The error norm over the two states only (the switching functions carry no error)."""
+    return optimistix.rms_norm(x[: kinks.N_STATES])
 
 
 def simulate(
@@ -171,6 +214,7 @@ def simulate(
     solver: str = "tsit5",
     max_steps: int = 100_000,
     mode: str = "reverse",
+    checkpoints: int | None = None,
     on_failure: str = "raise",
     outputs: Sequence[str] | None = None,
 ) -> SimulationResult:
@@ -181,7 +225,8 @@ def simulate(
     samples on ``t``; ``initial_activation``: default the excitation at t[0];
     ``initial_fiber_length``: default the equilibrium (differentiable, ``thelen.jax.equilibrium``).
     ``solver``: ``"tsit5"``, ``"dopri5"``, ``"dopri8"`` or ``"kvaerno5"``; ``mode``: ``"reverse"``
-    or ``"forward"`` (for ``jax.jvp``/``jacfwd``). ``on_failure="raise"`` raises SimulationError
+    or ``"forward"`` (for ``jax.jvp``/``jacfwd``); ``checkpoints``: reverse mode's (see the module
+    docstring; default ``min(max_steps, CHECKPOINTS)``). ``on_failure="raise"`` raises SimulationError
     on a concrete failed result (under ``jit`` see ``result_code``).
     """
     _checks.require_x64()
@@ -198,6 +243,10 @@ def simulate(
         raise ValueError(f"atol must be a number in (0, 0.1], got {atol!r}")
     if not (isinstance(max_steps, int) and not isinstance(max_steps, bool) and max_steps >= 1):
         raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
+    if checkpoints is None:
+        checkpoints = min(max_steps, CHECKPOINTS)
+    if not (isinstance(checkpoints, int) and not isinstance(checkpoints, bool) and 1 <= checkpoints <= max_steps):
+        raise ValueError(f"checkpoints must be an integer in [1, max_steps], got {checkpoints!r}")
     p = as_jax(params)
     t_concrete = _checks.is_concrete(t)
     if t_concrete:
@@ -229,7 +278,7 @@ def simulate(
         a0 = e(t[0]) if a0 is None else jnp.asarray(a0, dtype=jnp.float64)
         if l0 is None:
             l0 = equilibrium_fiber_length(p, a0, m(t[0]))
-        return _simulate_one(p, t, e, m, a0, jnp.asarray(l0, dtype=jnp.float64), rtol, atol, solver, max_steps, mode, jumps)
+        return _simulate_one(p, t, e, m, a0, jnp.asarray(l0, dtype=jnp.float64), rtol, atol, solver, max_steps, mode, jumps, checkpoints)
 
     if n is None:
         data, ns, na, nr, code = one(p, exc.values, mtu.values, initial_activation, initial_fiber_length)
