@@ -288,12 +288,7 @@ impl<M: Formulation> Muscles<M> {
             if threads == 1 {
                 w.pool = pool;
             }
-            total.n_accepted += st.n_accepted;
-            total.n_rejected += st.n_rejected;
-            total.n_fev += st.n_fev;
-            total.n_events += st.n_events;
-            total.n_segments += st.n_segments;
-            total.h_next = total.h_next.min(st.h_next);
+            total.add(&st);
             if let Some(f) = f {
                 if first.as_ref().is_none_or(|g| g.0 > f.0) {
                     first = Some(f);
@@ -369,18 +364,12 @@ impl<'s, M: Formulation> StepJobs<'s, M> {
             return Err(e);
         }
         sol.status.clone()?;
-        let st = &sol.stats;
-        total.n_accepted += st.n_accepted;
-        total.n_rejected += st.n_rejected;
-        total.n_fev += st.n_fev;
-        total.n_events += st.n_events;
-        total.n_segments += st.n_segments;
-        total.h_next = total.h_next.min(st.h_next);
+        total.add(&sol.stats);
         let q = wanted.len();
         // SAFETY: muscle i's slots (i < n, the buffers' lengths n and n * q), written by this thread only.
         unsafe {
             *slots.state.add(i) = [vals[0], vals[1]];
-            *slots.h_next.add(i) = st.h_next;
+            *slots.h_next.add(i) = sol.stats.h_next;
             for (k, &w) in wanted.iter().enumerate() {
                 *slots.out.add(i * q + k) = vals[w];
             }

@@ -111,6 +111,18 @@ pub struct Stats {
     pub h_next: f64,
 }
 
+impl Stats {
+    /// Adds the work of `other` (a set of muscles' total; `h_next` the smallest).
+    pub fn add(&mut self, other: &Stats) {
+        self.n_accepted += other.n_accepted;
+        self.n_rejected += other.n_rejected;
+        self.n_fev += other.n_fev;
+        self.n_events += other.n_events;
+        self.n_segments += other.n_segments;
+        self.h_next = self.h_next.min(other.h_next);
+    }
+}
+
 /// The result of one simulation: the states at the output times (NaN after a failure).
 #[derive(Clone, Debug)]
 pub struct Solution {
