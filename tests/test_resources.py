@@ -65,8 +65,11 @@ LONG_CALLS = {
 @pytest.mark.parametrize("which", sorted(LONG_CALLS))
 def test_ctrl_c_interrupts_within_0_2_s(which):
     prepare, call = LONG_CALLS[which]
+    # the child takes Ctrl-C as an interactive Python does even when this run started with SIGINT
+    # ignored (a shell without job control passes SIG_IGN down to its background commands)
     child = _child(f"""
-        import sys, time, numpy as np, thelen
+        import signal, sys, time, numpy as np, thelen
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         P = thelen.MuscleParams()
         {prepare}
         print("ready", flush=True)
