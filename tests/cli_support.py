@@ -12,9 +12,18 @@ from thelen.cli import main
 from thelen.io import sto as sto_module
 
 
-def run(*args):
-    """``thelen ARGS...`` in-process (paths may be Path objects): click's result."""
-    return CliRunner().invoke(main, [str(a) for a in args])
+def run(*args, ok=False):
+    """``thelen ARGS...`` in-process (paths may be Path objects): click's result; ``ok``: it must
+    have succeeded (exit status 0; else the assertion shows its output)."""
+    res = CliRunner().invoke(main, [str(a) for a in args])
+    if ok:
+        assert res.exit_code == 0, f"exit {res.exit_code}: {res.output}"
+    return res
+
+
+def run_ok(*args, ok=True):
+    """``run`` that must succeed unless ``ok=False`` is given."""
+    return run(*args, ok=ok)
 
 
 def one_line_error(res, *needles, code=1):

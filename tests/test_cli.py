@@ -9,11 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 import thelen
-from thelen.cli import DEMO_PARAMS, demo_inputs, main
+from thelen.cli import DEMO_PARAMS, demo_inputs
 from thelen.io import read_osim, read_sto, write_sto
+
+from cli_support import run_ok as run
 
 HERE = Path(__file__).resolve().parent
 DATA = HERE / "data"
@@ -27,11 +28,6 @@ ARM = DATA / "legacy_v20302_arm26.osim"
 TRIAL_4X = DATA / "leg6dof9musc_os4x"
 
 
-def run(*args, ok=True):
-    res = CliRunner().invoke(main, [str(a) for a in args])
-    if ok:
-        assert res.exit_code == 0, f"exit {res.exit_code}: {res.output}"
-    return res
 
 
 def assert_one_line_error(res, *needles):

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 import thelen
 from thelen._progress import Progress
-from thelen.cli import main
 from thelen.errors import FileFormatError, NameMismatchError, SimulationError
 from thelen.io import load_trial, read_osim, read_sto, write_sto
+
+from cli_support import run_ok as run
 
 DATA = Path(__file__).resolve().parent / "data"
 TRIAL = DATA / "leg6dof9musc_os2x"
@@ -26,11 +26,6 @@ ARM = DATA / "legacy_v20302_arm26.osim"
 MIXED = DATA / "mixed_v40600.osim"
 
 
-def run(*args, ok=True):
-    res = CliRunner().invoke(main, [str(a) for a in args])
-    if ok:
-        assert res.exit_code == 0, f"exit {res.exit_code}: {res.output}"
-    return res
 
 
 @pytest.fixture(scope="module")

@@ -70,22 +70,26 @@ def _mismatch(where: str, first: Exception, names: Sequence[str], theirs: Sequen
     return err
 
 
+def _muscle_label(table: StoTable, name: str, names: Sequence[str], quantity: str | None, also: str | None,
+                  where: str, what: str) -> str:
+    """Muscle ``name``'s label in ``table`` for ``quantity``, else for ``also``; a name mismatch
+    (naming ``where`` and ``what`` of it was searched) when neither is there."""
+    try:
+        return table.muscle_label(name, quantity)
+    except FileFormatError as first:
+        try:
+            if also is None:
+                raise
+            return table.muscle_label(name, also)
+        except FileFormatError:
+            raise _mismatch(where, first, names, table.labels, what) from None
+
+
 def muscle_columns(table: StoTable, names: Sequence[str], quantity: str | None = None,
                    also: str | None = None) -> tuple[np.ndarray, list[str]]:
     """((N, T) values, labels) of each muscle's column (see StoTable.muscle_label); ``also`` is a
     second quantity tried when the first is missing (``length`` for MuscleAnalysis tables)."""
-    labels = []
-    for n in names:
-        try:
-            label = table.muscle_label(n, quantity)
-        except FileFormatError as first:
-            try:
-                if also is None:
-                    raise
-                label = table.muscle_label(n, also)
-            except FileFormatError:
-                raise _mismatch(_where(table), first, names, table.labels, "its columns") from None
-        labels.append(label)
+    labels = [_muscle_label(table, n, names, quantity, also, _where(table), "its columns") for n in names]
     cols = np.array([table.data[:, table.labels.index(lab)] for lab in labels]).reshape(len(names), table.time.size)
     return cols, labels
 
@@ -147,16 +151,4 @@ def by_name(where: str, signals: Mapping[str, Any], names: Sequence[str], quanti
     labels = [str(k) for k in signals]
     table = StoTable(np.zeros(0), np.zeros((0, len(labels))), labels, name=where)
     keys = dict(zip(labels, signals))
-    out = []
-    for n in names:
-        try:
-            label = table.muscle_label(n, quantity)
-        except FileFormatError as first:
-            try:
-                if also is None:
-                    raise
-                label = table.muscle_label(n, also)
-            except FileFormatError:
-                raise _mismatch(where, first, names, labels, "its names") from None
-        out.append(signals[keys[label]])
-    return out
+    return [signals[keys[_muscle_label(table, n, names, quantity, also, where, "its names")]] for n in names]
