@@ -9,7 +9,7 @@ J Biomech Eng 125:70-77.
 from __future__ import annotations
 
 from .errors import InputError, EquilibriumError, FileFormatError, SimulationError, SweepError, ThelenError, UnknownMuscleError
-from .params import DEFAULTS, DEFAULTS_OPENSIM4, FIELDS, FIELDS_OPENSIM4, FORMULATIONS, BaseParams, MuscleParams, MuscleParams4, params_class
+from .params import DEFAULTS, DEFAULTS_OPENSIM4, FIELDS, FIELDS_OPENSIM4, FORMULATIONS, BaseParams, MuscleParams, MuscleParams3, MuscleParams30, MuscleParams4, params_class
 from .signal import Signal
 from . import curves, io, reference
 from ._core import MAX_THREADS
@@ -24,6 +24,8 @@ from .sweep import Scenario, sweep  # the function thelen.sweep (the module: imp
 __all__ = [
     "MuscleParams",
     "MuscleParams4",
+    "MuscleParams3",
+    "MuscleParams30",
     "BaseParams",
     "params_class",
     "FORMULATIONS",

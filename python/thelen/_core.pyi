@@ -127,6 +127,7 @@ def equilibrium(
     """The isometric fiber length of ``n`` states: shape (n,)."""
 
 def equilibrium_opensim(
+    formulation: str,
     params: Sequence[_Array],
     activation: _Array,
     mtu_length: _Array,
@@ -134,8 +135,8 @@ def equilibrium_opensim(
     n: int,
     threads: Optional[int] = None,
 ) -> _Array:
-    """OpenSim 4.6's initial fiber equilibrium (opensim4) of ``n`` states: rows fiber length, status
-    (0 converged, 1 at the minimum length, 2 failed), iterations; shape (3, n)."""
+    """OpenSim's initial fiber equilibrium (opensim3, opensim3.0: OpenSim 3.x's; opensim4: OpenSim 4.6's) of ``n``
+    states: rows fiber length, status (0 converged, 1 at the minimum length, 2 failed), iterations; shape (3, n)."""
 
 def evaluate_one(
     formulation: str,

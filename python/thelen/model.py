@@ -26,7 +26,13 @@ OUTPUTS: tuple[str, ...] = tuple(_core.OUTPUTS)
 #: The quantities of an Evaluation of an ``"opensim4"`` muscle (each an OpenSim 4.6 getter).
 OUTPUTS_OPENSIM4: tuple[str, ...] = tuple(_core.OUTPUTS_OPENSIM4)
 #: The quantities of each formulation.
-OUTPUTS_OF: dict[str, tuple[str, ...]] = {"opensim2": OUTPUTS, "opensim4": OUTPUTS_OPENSIM4}
+#: (OpenSim 3.x's formulations report opensim4's, docs/opensim3.md).
+OUTPUTS_OF: dict[str, tuple[str, ...]] = {
+    "opensim2": OUTPUTS,
+    "opensim3": OUTPUTS_OPENSIM4,
+    "opensim3.0": OUTPUTS_OPENSIM4,
+    "opensim4": OUTPUTS_OPENSIM4,
+}
 
 _UNITS = {
     "norm_fiber_length": "optimal fiber lengths",

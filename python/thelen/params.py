@@ -3,7 +3,10 @@
 * :class:`MuscleParams`: the ``"opensim2"`` formulation, OpenSim 2.x
   ``Thelen2003Muscle`` (OpenSim 4.x ``Thelen2003Muscle_Deprecated``).
 * :class:`MuscleParams4` (also ``thelen.opensim4.MuscleParams``): the
-  ``"opensim4"`` formulation, OpenSim 3.x/4.x ``Thelen2003Muscle``.
+  ``"opensim4"`` formulation, OpenSim 4.x ``Thelen2003Muscle``;
+* :class:`MuscleParams3` and :class:`MuscleParams30`: ``"opensim3"`` and
+  ``"opensim3.0"``, OpenSim 3.1-3.3's and 3.0's ``Thelen2003Muscle``
+  (opensim4's fields, docs/opensim3.md).
 
 The field names are the snake_case of the OpenSim property names:
 ``Vmax`` is ``vmax``, ``FmaxTendonStrain`` is ``fmax_tendon_strain``,
@@ -155,7 +158,7 @@ class BaseParams:
 
     @property
     def formulation(self) -> str:
-        """``"opensim2"`` or ``"opensim4"``."""
+        """``"opensim2"``, ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"``."""
         return self.FORMULATION
 
     # -- access -------------------------------------------------------------
@@ -164,7 +167,7 @@ class BaseParams:
         if name in cls.FIELDS:
             v = self._values[name]
             return float(v) if v.ndim == 0 else v
-        hint = _OTHER_NAME.get((cls.FORMULATION, name))
+        hint = _OTHER_NAME.get((family(cls.FORMULATION), name))
         extra = f" ({hint})" if hint else ""
         raise AttributeError(f"{cls.__name__} ({cls.FORMULATION}) has no field {name!r}{extra}; fields are {', '.join(cls.FIELDS)}")
 
@@ -202,7 +205,7 @@ class BaseParams:
     def _unknown(cls, names: Iterable[str]) -> None:
         unknown = sorted(set(names) - set(cls.FIELDS))
         if unknown:
-            hints = [f"{n} ({_OTHER_NAME[(cls.FORMULATION, n)]})" for n in unknown if (cls.FORMULATION, n) in _OTHER_NAME]
+            hints = [f"{n} ({_OTHER_NAME[(family(cls.FORMULATION), n)]})" for n in unknown if (family(cls.FORMULATION), n) in _OTHER_NAME]
             extra = f"; {'; '.join(hints)}" if hints else ""
             raise ValueError(
                 f"{cls.__name__} ({cls.FORMULATION}) has no field(s) {unknown}{extra}; fields are {', '.join(cls.FIELDS)}"
@@ -389,8 +392,58 @@ class MuscleParams4(BaseParams):
             )
 
 
+class MuscleParams3(MuscleParams4):
+    """Parameters of one ``"opensim3"`` muscle (OpenSim 3.1, 3.2 and 3.3
+    ``Thelen2003Muscle``), or of a set of muscles when fields are arrays.
+
+    The fields, defaults and validity rules are :class:`MuscleParams4`'s:
+    OpenSim 3.x had the same properties and defaults (``minimum_activation``
+    and ``maximum_pennation_angle`` were fixed at 0.01 and acos(0.1), which
+    thelen keeps as fields), and thelen checks them as 4.6 does where 3.x
+    checked only some (docs/opensim3.md §1). What differs is the model:
+    the excitation is clamped to [minimum_activation, 1] in the activation
+    dynamics (docs/opensim3.md §2).
+
+    >>> MuscleParams3(max_isometric_force=3549.0).formulation
+    'opensim3'
+    """
+
+    FORMULATION = "opensim3"
+    __slots__ = ()
+
+
+class MuscleParams30(MuscleParams4):
+    """Parameters of one ``"opensim3.0"`` muscle (OpenSim 3.0
+    ``Thelen2003Muscle``), or of a set of muscles when fields are arrays:
+    :class:`MuscleParams4`'s fields, defaults and rules, with OpenSim 3.0's
+    activation dynamics (a rescaled activation, docs/opensim3.md §2).
+
+    >>> MuscleParams30().formulation
+    'opensim3.0'
+    """
+
+    FORMULATION = "opensim3.0"
+    __slots__ = ()
+
+
 #: The parameter class of each formulation.
-FORMULATIONS: dict[str, type[BaseParams]] = {"opensim2": MuscleParams, "opensim4": MuscleParams4}
+FORMULATIONS: dict[str, type[BaseParams]] = {
+    "opensim2": MuscleParams,
+    "opensim3": MuscleParams3,
+    "opensim3.0": MuscleParams30,
+    "opensim4": MuscleParams4,
+}
+
+#: The formulations that share opensim4's parameters, outputs and domain
+#: (OpenSim 3.x's differ from it only in the activation dynamics and the
+#: initialisation, docs/opensim3.md).
+OPENSIM4_FAMILY: frozenset[str] = frozenset({"opensim3", "opensim3.0", "opensim4"})
+
+
+def family(formulation: str) -> str:
+    """``"opensim4"`` for opensim3, opensim3.0 and opensim4 (one parameter
+    set, one list of outputs, one domain), else ``formulation``."""
+    return "opensim4" if formulation in OPENSIM4_FAMILY else formulation
 
 # a field of the other formulation, and what to use instead
 _OTHER_NAME: dict[tuple[str, str], str] = {
@@ -405,7 +458,7 @@ _OTHER_NAME: dict[tuple[str, str], str] = {
 
 
 def params_class(formulation: str) -> type[BaseParams]:
-    """The parameter class of ``formulation`` (``"opensim2"`` or ``"opensim4"``)."""
+    """The parameter class of ``formulation`` (``"opensim2"``, ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"``)."""
     try:
         return FORMULATIONS[formulation]
     except (KeyError, TypeError):

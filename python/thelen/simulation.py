@@ -14,6 +14,7 @@ number of threads.
 from __future__ import annotations
 
 import math
+import warnings
 from operator import lt as _lt
 from typing import Any, Sequence
 
@@ -33,19 +34,25 @@ __all__ = ["equilibrium_fiber_length", "simulate", "SimulationResult", "SIM_OUTP
 SIM_OUTPUTS: tuple[str, ...] = tuple(_core.SIM_OUTPUTS)
 #: The quantities of a SimulationResult of ``"opensim4"`` muscles.
 SIM_OUTPUTS_OPENSIM4: tuple[str, ...] = tuple(_core.SIM_OUTPUTS_OPENSIM4)
-SIM_OUTPUTS_OF: dict[str, tuple[str, ...]] = {"opensim2": SIM_OUTPUTS, "opensim4": SIM_OUTPUTS_OPENSIM4}
+SIM_OUTPUTS_OF: dict[str, tuple[str, ...]] = {
+    "opensim2": SIM_OUTPUTS,
+    "opensim3": SIM_OUTPUTS_OPENSIM4,
+    "opensim3.0": SIM_OUTPUTS_OPENSIM4,
+    "opensim4": SIM_OUTPUTS_OPENSIM4,
+}
 _SIM_INDEX = {f: {k: i for i, k in enumerate(names)} for f, names in SIM_OUTPUTS_OF.items()}
 
 #: The excitation's range, and the initial activation's, per formulation:
 #: the 2.x model takes u and a in [0, 1]; OpenSim 4.x's uses any finite
-#: excitation as given and clamps the activation inside the model.
-_EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-math.inf, math.inf)}
+#: excitation as given and clamps the activation inside the model (3.x's
+#: clamp the excitation too, inside the model).
+_EXCITATION_RANGE = {f: (0.0, 1.0) if f == "opensim2" else (-math.inf, math.inf) for f in SIM_OUTPUTS_OF}
 
 #: The same ranges as closed finite intervals: a plain float inside them is
 #: finite and in range (the fast path of a constant; all else is checked by
 #: the general path, with its messages).
 _FMAX = 1.7976931348623157e308
-_FAST_EXCITATION_RANGE = {"opensim2": (0.0, 1.0), "opensim4": (-_FMAX, _FMAX)}
+_FAST_EXCITATION_RANGE = {f: (0.0, 1.0) if f == "opensim2" else (-_FMAX, _FMAX) for f in SIM_OUTPUTS_OF}
 
 _KIND = {"constant": 0, "linear": 1, "cubic": 3, "steps": 2}
 _EMPTY = np.zeros(0)
@@ -72,7 +79,8 @@ def equilibrium_fiber_length(
     ``method="exact"`` (the default) solves the isometric equation of the
     formulation: for ``"opensim2"`` F^T(eT) = cos(alpha) (Fa + F^PE) with
     Fa = max(a, 1e-6) fl, for ``"opensim4"`` f_SE = cos(phi) (a f_AL + f_PE)
-    with the activation clamped to [a_min, 1]. Where several fiber lengths
+    with the activation clamped to [a_min, 1] (the same for ``"opensim3"``
+    and ``"opensim3.0"``, whose fiber is opensim4's). Where several fiber lengths
     are isometric, the one returned is the stable equilibrium whose basin
     holds the optimal fiber length: the fiber, started at its optimal
     length and held at this activation and muscle-tendon length, settles
@@ -82,14 +90,25 @@ def equilibrium_fiber_length(
     l_min rests there, held by the fiber clamp: l_min is returned.
     ``mtu_speed`` is not used.
 
-    ``method="opensim"`` (``"opensim4"`` only) reproduces OpenSim 4.6's
-    ``computeInitialFiberEquilibrium``: Newton's method with backtracking,
-    the force-velocity multiplier estimated from ``mtu_speed`` shared
-    between fiber and tendon by stiffness, tolerance max(1e-8 F_max,
-    10 SignificantReal) N, 20 iterations. Where OpenSim ends at the minimum
-    fiber length without converging (it warns), l_min is returned with a
-    ``RuntimeWarning``; where OpenSim throws ``MuscleCannotEquilibrate``,
-    ``EquilibriumError`` is raised.
+    ``method="opensim"`` reproduces the ``computeInitialFiberEquilibrium``
+    of the formulation's OpenSim (``"opensim3"``, ``"opensim3.0"``,
+    ``"opensim4"``; OpenSim 2.x's is not modelled):
+
+    * opensim4, OpenSim 4.6's (docs/opensim4.md §7): Newton's method with
+      backtracking, the force-velocity multiplier estimated from
+      ``mtu_speed`` shared between fiber and tendon by stiffness, tolerance
+      max(1e-8 F_max, 10 SignificantReal) N, 20 iterations. Where OpenSim
+      ends at the minimum fiber length without converging (it warns), l_min
+      is returned with a ``RuntimeWarning``; where OpenSim throws
+      ``MuscleCannotEquilibrate``, ``EquilibriumError`` is raised.
+    * opensim3 and opensim3.0, OpenSim 3.x's (docs/opensim3.md §4): full
+      Newton steps from all of ``mtu_speed`` in the fiber, the same
+      tolerance, 200 iterations, a stop after 10 hits of l_min (l_min is
+      then returned with a ``RuntimeWarning``, as 3.x printed a message).
+      Where 3.x found nothing in 200 iterations it warned and went on with
+      the optimal fiber length: so does this, with a ``RuntimeWarning``.
+      3.x also wrote the clamped activation, clamp(a, a_min, 1), back into
+      the activation state: a simulation started this way starts there.
 
     Raises
     ------
@@ -106,10 +125,10 @@ def equilibrium_fiber_length(
     params = as_params(params)
     if method not in ("exact", "opensim"):
         raise ValueError(f"method must be 'exact' or 'opensim', got {method!r}")
-    if method == "opensim" and params.formulation != "opensim4":
+    if method == "opensim" and params.formulation == "opensim2":
         raise ValueError(
-            f"method='opensim' reproduces OpenSim 4.6's Thelen2003Muscle initialisation: it needs opensim4 parameters "
-            f"(MuscleParams4), got {params.formulation}"
+            "method='opensim' reproduces the Thelen2003Muscle initialisation of OpenSim 3.x or 4.x: it needs opensim3, "
+            "opensim3.0 or opensim4 parameters (MuscleParams3, MuscleParams30, MuscleParams4), got opensim2"
         )
     states = {"activation": as_float("activation", activation), "mtu_length": as_float("mtu_length", mtu_length)}
     if method == "opensim":
@@ -132,10 +151,19 @@ def equilibrium_fiber_length(
                     index=tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None,
                 )
         out, status, iterations = _core.equilibrium_opensim(
-            param_columns(params, shape), cols["activation"], cols["mtu_length"], cols["mtu_speed"], n, check_threads(threads)
+            params.formulation, param_columns(params, shape), cols["activation"], cols["mtu_length"], cols["mtu_speed"], n,
+            check_threads(threads),
         )
         failed = np.flatnonzero(status == 2)
-        if failed.size:
+        if failed.size and params.formulation != "opensim4":
+            warnings.warn(
+                f"OpenSim 3.x's initialisation found no equilibrium fiber length for {failed.size} of {n} state(s) in "
+                f"{int(iterations[failed[0]])} iterations and set the optimal fiber length, as OpenSim 3.x does "
+                "(with a warning)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        elif failed.size:
             i = int(failed[0])
             index = tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None
             where = f" at index {index}" if shape else ""
@@ -147,11 +175,10 @@ def equilibrium_fiber_length(
             )
         at_min = np.flatnonzero(status == 1)
         if at_min.size:
-            import warnings
-
+            which = "OpenSim 4.6" if params.formulation == "opensim4" else "OpenSim 3.x"
             warnings.warn(
                 f"OpenSim's initialisation did not converge for {at_min.size} of {n} state(s) and set the minimum fiber "
-                "length, as OpenSim 4.6 does (with a warning)",
+                f"length, as {which} does (with a warning)",
                 RuntimeWarning,
                 stacklevel=2,
             )

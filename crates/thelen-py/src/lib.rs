@@ -18,7 +18,7 @@ mod threads;
 use errors::{batch_error, error_object};
 use threads::{max_threads, run};
 
-/// Run `$body` with `$M` the formulation named `$name` ("opensim2" / "opensim4").
+/// Run `$body` with `$M` the formulation named `$name` ("opensim2", "opensim3", "opensim3.0", "opensim4").
 macro_rules! with_formulation {
     ($name:expr, $M:ident => $body:expr) => {
         match $name {
@@ -26,12 +26,20 @@ macro_rules! with_formulation {
                 type $M = thelen::Muscle;
                 $body
             }
+            "opensim3" => {
+                type $M = thelen::opensim3::Muscle31;
+                $body
+            }
+            "opensim3.0" => {
+                type $M = thelen::opensim3::Muscle30;
+                $body
+            }
             "opensim4" => {
                 type $M = thelen::opensim4::Muscle;
                 $body
             }
             other => Err(PyValueError::new_err(format!(
-                "unknown formulation {other:?}: expected 'opensim2' or 'opensim4'"
+                "unknown formulation {other:?}: expected 'opensim2', 'opensim3', 'opensim3.0' or 'opensim4'"
             ))),
         }
     };
@@ -476,10 +484,14 @@ fn equilibrium<'py>(
     })
 }
 
+/// OpenSim's own initialisation of the formulation named `formulation`
+/// (opensim3, opensim3.0, opensim4): rows fiber length, status, iterations.
 #[pyfunction]
-#[pyo3(signature = (params, activation, mtu_length, mtu_speed, n, threads=None))]
+#[pyo3(signature = (formulation, params, activation, mtu_length, mtu_speed, n, threads=None))]
+#[allow(clippy::too_many_arguments)]
 fn equilibrium_opensim<'py>(
     py: Python<'py>,
+    formulation: &str,
     params: Vec<Arr<'py>>,
     activation: Arr<'py>,
     mtu_length: Arr<'py>,
@@ -487,21 +499,38 @@ fn equilibrium_opensim<'py>(
     n: usize,
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    type M = thelen::opensim4::Muscle;
-    let cols = param_columns::<M>(&params, n)?;
-    let pc = ParamColumns(&cols);
+    fn go<'py, M: thelen::opensim4::equilibrium::OpenSimInit>(
+        py: Python<'py>,
+        params: &[Arr<'py>],
+        a: Column<'_>,
+        lmt: Column<'_>,
+        vmt: Column<'_>,
+        n: usize,
+        threads: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let cols = param_columns::<M>(params, n)?;
+        let pc = ParamColumns(&cols);
+        // rows: fiber length, status, iterations
+        let out = empty(py, 3, n)?;
+        {
+            let mut v = out.readwrite();
+            let mut rows = rows_of(&mut v, n).into_iter();
+            if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
+                run(py, threads, size(4 * n), |c| batch::opensim_equilibrium_many::<M>(&pc, a, lmt, vmt, sf, ss, si, c))?
+                    .map_err(|e| batch_error(py, e))?;
+            }
+        }
+        Ok(out)
+    }
     let a = column(&activation, "activation", n)?;
     let lmt = column(&mtu_length, "mtu_length", n)?;
     let vmt = column(&mtu_speed, "mtu_speed", n)?;
-    // rows: fiber length, status, iterations
-    let out = empty(py, 3, n)?;
-    {
-        let mut v = out.readwrite();
-        let mut rows = rows_of(&mut v, n).into_iter();
-        if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
-            run(py, threads, size(4 * n), |c| batch::opensim_equilibrium_many(&pc, a, lmt, vmt, sf, ss, si, c))?
-                .map_err(|e| batch_error(py, e))?;
-        }
+    match formulation {
+        "opensim3" => go::<thelen::opensim3::Muscle31>(py, &params, a, lmt, vmt, n, threads),
+        "opensim3.0" => go::<thelen::opensim3::Muscle30>(py, &params, a, lmt, vmt, n, threads),
+        "opensim4" => go::<thelen::opensim4::Muscle>(py, &params, a, lmt, vmt, n, threads),
+        other => Err(PyValueError::new_err(format!(
+            "OpenSim's initialisation is that of opensim3, opensim3.0 or opensim4, not {other:?}"
+        ))),
     }
-    Ok(out)
 }

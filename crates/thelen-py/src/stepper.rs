@@ -15,6 +15,8 @@ use crate::{column, param_columns, run, Arr};
 #[derive(Clone)]
 enum Any {
     O2(Muscles<thelen::Muscle>),
+    O31(Muscles<thelen::opensim3::Muscle31>),
+    O30(Muscles<thelen::opensim3::Muscle30>),
     O4(Muscles<thelen::opensim4::Muscle>),
 }
 
@@ -25,6 +27,16 @@ macro_rules! each {
             Any::O2($m) => {
                 #[allow(dead_code)]
                 type $M = thelen::Muscle;
+                $body
+            }
+            Any::O31($m) => {
+                #[allow(dead_code)]
+                type $M = thelen::opensim3::Muscle31;
+                $body
+            }
+            Any::O30($m) => {
+                #[allow(dead_code)]
+                type $M = thelen::opensim3::Muscle30;
                 $body
             }
             Any::O4($m) => {
@@ -155,8 +167,10 @@ impl Stepper {
         }
         let inner = match formulation {
             "opensim2" => make::<thelen::Muscle>(&params, n, options, state, time, &outputs)?.map(Any::O2),
+            "opensim3" => make::<thelen::opensim3::Muscle31>(&params, n, options, state, time, &outputs)?.map(Any::O31),
+            "opensim3.0" => make::<thelen::opensim3::Muscle30>(&params, n, options, state, time, &outputs)?.map(Any::O30),
             "opensim4" => make::<thelen::opensim4::Muscle>(&params, n, options, state, time, &outputs)?.map(Any::O4),
-            other => return Err(PyValueError::new_err(format!("unknown formulation {other:?}: expected 'opensim2' or 'opensim4'"))),
+            other => return Err(PyValueError::new_err(format!("unknown formulation {other:?}: expected 'opensim2', 'opensim3', 'opensim3.0' or 'opensim4'"))),
         }
         .map_err(|e| step_error(py, e))?;
         Ok(Stepper { inner, outputs, threads, last: Stats::default() })

@@ -482,11 +482,11 @@ pub fn equilibrium_many<M: Formulation>(
     })
 }
 
-/// OpenSim 4.6's initialisation (`opensim4::equilibrium::opensim_equilibrium`)
+/// OpenSim's initialisation of formulation `M` (`opensim4::equilibrium::OpenSimInit`)
 /// of `n` (activation, muscle-tendon length, speed) triples: the fiber
 /// length (NaN where it failed), the status (0 converged, 1 minimum length,
 /// 2 failed) and the iterations of each.
-pub fn opensim_equilibrium_many(
+pub fn opensim_equilibrium_many<M: crate::opensim4::equilibrium::OpenSimInit>(
     params: &ParamColumns,
     activation: Column,
     mtu_length: Column,
@@ -496,8 +496,7 @@ pub fn opensim_equilibrium_many(
     iterations: &mut [f64],
     cancel: &Cancel,
 ) -> Result<(), (usize, ThelenError)> {
-    use crate::opensim4::equilibrium::{opensim_equilibrium, OpenSimStatus};
-    use crate::opensim4::Muscle;
+    use crate::opensim4::equilibrium::OpenSimStatus;
     let n = fiber_length.len();
     assert!(status.len() == n && iterations.len() == n);
     let outs = [
@@ -509,8 +508,8 @@ pub fn opensim_equilibrium_many(
         let outs = &outs;
         let mut cache = None;
         for i in start..end {
-            let m: Muscle = params.muscle_at::<Muscle>(i, &mut cache);
-            let e = opensim_equilibrium(&m, activation.at(i), mtu_length.at(i), mtu_speed.at(i));
+            let m: M = params.muscle_at::<M>(i, &mut cache);
+            let e = m.opensim_equilibrium(activation.at(i), mtu_length.at(i), mtu_speed.at(i));
             let code = match e.status {
                 OpenSimStatus::Converged => 0.0,
                 OpenSimStatus::MinimumLength => 1.0,

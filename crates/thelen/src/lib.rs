@@ -23,6 +23,7 @@ pub mod formulation;
 pub mod lanes;
 pub mod muscle;
 pub mod opensim2;
+pub mod opensim3;
 pub mod opensim4;
 pub mod params;
 pub mod signal;

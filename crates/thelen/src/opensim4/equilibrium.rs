@@ -288,6 +288,25 @@ pub struct OpenSimEquilibrium {
     pub status: OpenSimStatus,
 }
 
+/// A formulation with OpenSim's own initialisation (`computeInitialFiberEquilibrium`).
+pub trait OpenSimInit: crate::formulation::Formulation {
+    /// The OpenSim whose initialisation it is, for messages ("OpenSim 4.6").
+    const OPENSIM: &'static str;
+    /// Whether a `Failed` status is an error (4.x throws
+    /// `MuscleCannotEquilibrate`) or a result (3.x warns and goes on).
+    const FAILURE_IS_ERROR: bool;
+    /// The initialisation at (activation, muscle-tendon length, speed).
+    fn opensim_equilibrium(&self, activation: f64, mtu_length: f64, mtu_speed: f64) -> OpenSimEquilibrium;
+}
+
+impl OpenSimInit for Muscle {
+    const OPENSIM: &'static str = "OpenSim 4.6";
+    const FAILURE_IS_ERROR: bool = true;
+    fn opensim_equilibrium(&self, activation: f64, mtu_length: f64, mtu_speed: f64) -> OpenSimEquilibrium {
+        opensim_equilibrium(self, activation, mtu_length, mtu_speed)
+    }
+}
+
 /// OpenSim 4.6's iteration cap.
 pub const OPENSIM_MAX_ITERATIONS: u32 = 20;
 

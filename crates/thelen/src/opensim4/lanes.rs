@@ -41,7 +41,7 @@ pub struct MuscleLanes<const L: usize> {
     pennated: [bool; L],
     e_toe: [f64; L],
     k_lin: [f64; L],
-    amin: [f64; L],
+    pub(crate) amin: [f64; L],
     af: [f64; L],
     flen: [f64; L],
     theta: [f64; L],
@@ -60,8 +60,8 @@ pub struct MuscleLanes<const L: usize> {
     /// 1/af, (2 + 2/af) / (flen - 1), 1/tau_act, 1/tau_deact
     inv_af: [f64; L],
     c_len: [f64; L],
-    inv_tau_act: [f64; L],
-    tau_deact_inv: [f64; L],
+    pub(crate) inv_tau_act: [f64; L],
+    pub(crate) tau_deact_inv: [f64; L],
 }
 
 impl<const L: usize> Default for MuscleLanes<L> {
