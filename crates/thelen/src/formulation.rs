@@ -4,11 +4,14 @@
 //! formulation's per-muscle constants) and [`LaneKernel`] (its derivatives,
 //! many muscles side by side).
 //!
-//! Two formulations implement them:
+//! Four formulations implement them:
 //! * `"opensim2"`: [`crate::muscle::Muscle`], OpenSim 2.x `Thelen2003Muscle`
 //!   (OpenSim 4.x `Thelen2003Muscle_Deprecated`), `docs/model.md`;
-//! * `"opensim4"`: [`crate::opensim4::Muscle`], OpenSim 3.x/4.x
-//!   `Thelen2003Muscle`, `docs/opensim4.md`.
+//! * `"opensim4"`: [`crate::opensim4::Muscle`], OpenSim 4.x
+//!   `Thelen2003Muscle`, `docs/opensim4.md`;
+//! * `"opensim3"` and `"opensim3.0"`: [`crate::opensim3::Muscle31`] and
+//!   [`crate::opensim3::Muscle30`], OpenSim 3.1-3.3's and 3.0's
+//!   `Thelen2003Muscle`, variants of opensim4 (`docs/opensim3.md`).
 
 use std::fmt::Debug;
 

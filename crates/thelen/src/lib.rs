@@ -1,9 +1,10 @@
 //! thelen: the Thelen 2003 muscle-tendon model exactly as OpenSim defines it,
-//! in two formulations: `"opensim2"`, OpenSim 2.x's `Thelen2003Muscle`
+//! in four formulations: `"opensim2"`, OpenSim 2.x's `Thelen2003Muscle`
 //! (4.x `Thelen2003Muscle_Deprecated`; `docs/model.md`, after C. T. John,
-//! "Complete Description of the Thelen2003Muscle Model"), and
-//! `"opensim4"`, OpenSim 3.x/4.x's `Thelen2003Muscle` (`docs/opensim4.md`,
-//! module [`opensim4`]); after D. G. Thelen (2003), "Adjustment of muscle
+//! "Complete Description of the Thelen2003Muscle Model"), `"opensim4"`,
+//! OpenSim 4.x's `Thelen2003Muscle` (`docs/opensim4.md`, module
+//! [`opensim4`]), and its OpenSim 3.x variants `"opensim3"` and
+//! `"opensim3.0"` (`docs/opensim3.md`, module [`opensim3`]); after D. G. Thelen (2003), "Adjustment of muscle
 //! mechanics model parameters to simulate dynamic contractions in older
 //! adults", J Biomech Eng 125:70-77. Both share the integrator, the
 //! lockstep lanes and the batches through [`formulation::Formulation`].
