@@ -6,7 +6,7 @@
 //! [`opensim4`]), and its OpenSim 3.x variants `"opensim3"` and
 //! `"opensim3.0"` (`docs/opensim3.md`, module [`opensim3`]); after D. G. Thelen (2003), "Adjustment of muscle
 //! mechanics model parameters to simulate dynamic contractions in older
-//! adults", J Biomech Eng 125:70-77. Both share the integrator, the
+//! adults", J Biomech Eng 125:70-77. All share the integrator, the
 //! lockstep lanes and the batches through [`formulation::Formulation`].
 //!
 //! One file per concept: `params`, `curves`, `muscle`, `equilibrium`,
