@@ -66,6 +66,7 @@ impl Default for MsvcRand {
 /// `max_iterations`, until |v(F) - v| < `tolerance`); F / (a f_AL),
 /// **not** clamped at 0, or None where it does not converge (3.x then
 /// uses 0 in the initialisation).
+#[allow(clippy::too_many_arguments)] // calcfvInv's arguments, as opensim4's force_velocity
 pub fn force_velocity_3x(
     norm_fiber_velocity: f64,
     activation: f64,
