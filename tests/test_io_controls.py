@@ -181,3 +181,44 @@ def test_step_value_at_first_node():
     path = TRIAL / "leg6dof9musc_added_mass_controls.xml"
     sig = read_controls(path)["bifemlh_r.excitation"]
     assert float(sig(sig.times[0])) == sig.values[0] == _opensim_control(path, "bifemlh_r.excitation").getControlValue(0.83)
+
+
+# -- roots: a bare <ControlSet> (no <OpenSimDocument> around it) ---------------------------------------------
+def _bare(path: Path, tmp_path: Path) -> Path:
+    text = re.sub(r"<OpenSimDocument[^>]*>", "", path.read_text(encoding="utf-8")).replace("</OpenSimDocument>", "")
+    out = tmp_path / f"bare_{path.name}"
+    out.write_text(text, encoding="utf-8")
+    return out
+
+
+@pytest.mark.parametrize("rel", ["controls_linear.xml", TRIALS["os4x"][0]])
+def test_a_bare_controlset_is_read_as_opensim_reads_it(tmp_path, rel):
+    """Older OpenSim wrote controls with <ControlSet> as the root (opensim-core's ForwardTool test
+    resources are such files) and OpenSim 4.6 reads them; the document's version is then 10500,
+    as OpenSim takes it (XMLDocument.cpp: "Old version pre 1.6")."""
+    from thelen.io._xml import UNWRAPPED_VERSION, parse_document
+
+    bare = _bare(DATA / rel, tmp_path)
+    wrapped = read_controls(DATA / rel)
+    got = read_controls(bare)
+    assert list(got) == list(wrapped)
+    for name, sig in wrapped.items():
+        assert got[name].kind == sig.kind and np.array_equal(got[name].times, sig.times)
+        assert np.array_equal(got[name].values, sig.values)
+    p, version, cset = parse_document(bare, "ControlSet", bare=True)
+    assert version == UNWRAPPED_VERSION == 10500 and cset.tag == "ControlSet"
+
+
+def test_a_bare_controlset_agrees_with_opensim(tmp_path):
+    bare = _bare(DATA / TRIALS["os4x"][0], tmp_path)
+    sig = read_controls(bare)["soleus_r.excitation"]
+    ocl = _opensim_control(bare, "soleus_r.excitation")
+    probes = (sig.times[:-1] + sig.times[1:]) / 2
+    assert np.allclose(sig(probes), [ocl.getControlValue(float(x)) for x in probes], rtol=0, atol=1e-13)
+
+
+def test_other_roots_of_a_controls_file(tmp_path):
+    path = tmp_path / "c.xml"
+    path.write_text("<Model name='m'/>")
+    with pytest.raises(FileFormatError, match=r"the root element is <Model>, expected <OpenSimDocument> or <ControlSet>"):
+        read_controls(path)

@@ -505,7 +505,7 @@ def test_model_without_thelen_muscles(tmp_path):
     [
         ("truncated.osim", "malformed XML"),
         ("no_forceset.osim", "no <ForceSet>"),
-        ("not_opensim.osim", "expected <OpenSimDocument>"),
+        ("not_opensim.osim", "root element is <Model> with no <OpenSimDocument Version=...> around it"),
         ("negative_optimal_fiber_length.osim", "<optimal_fiber_length> = '-0.05' is invalid"),
         ("nonnumeric_property.osim", "<tendon_slack_length>: value 'abc' is not a number"),
         ("flen_below_one.osim", "MuscleParams4.flen must be > 1"),
@@ -574,3 +574,63 @@ def test_degrees_sanity():
     model = read_osim(DATA / "legacy_v20302_arm26.osim")
     assert math.isclose(math.degrees(model["TRIlong"].pennation_angle_at_optimal), 12.0, rel_tol=1e-7)
     assert np.all(model.params().pennation_angle_at_optimal < math.pi / 2)
+
+
+# -- contact forces: element names with '::' (files OpenSim 4.6 reads) ------------------------------
+CONTACT = ["contact_v30000.osim", "contact_v40000.osim"]
+
+
+@pytest.mark.parametrize("name", CONTACT)
+def test_a_model_with_contact_forces_is_read(name):
+    """OpenSim writes a contact force's parameters as <HuntCrossleyForce::ContactParametersSet> and
+    <ElasticFoundationForce::ContactParametersSet>: names XML 1.0 allows (read as 'malformed XML'
+    before, with namespace processing). Seven official models with Thelen muscles have them."""
+    path = DATA / name
+    model = read_osim(path, formulation="opensim4")
+    assert model.version == int(name[9:14]) and model.names == ["lifter"]
+    assert sorted(model.skipped) == [("ball_floor_ef", "ElasticFoundationForce"), ("ball_floor_hc", "HuntCrossleyForce")]
+    p = model["lifter"]
+    assert (p.max_isometric_force, p.optimal_fiber_length, p.tendon_slack_length, p.fmax_tendon_strain) == (400.0, 0.12, 0.15, 0.035)
+    version, muscles, _ = regex_read(path)
+    want, missing = expected_values(version, *muscles["lifter"], {}, "opensim4")
+    assert {f: float(getattr(p, f)) for f in want} == want and set(model.assumed["lifter"]) == missing
+    assert read_osim(path).names == ["lifter"]  # and by the file's own version
+
+
+@pytest.mark.parametrize("name", CONTACT)
+def test_a_model_with_contact_forces_agrees_with_opensim(name):
+    osim = _import_opensim()
+    om = osim.Model(str(DATA / name))
+    m = osim.Thelen2003Muscle.safeDownCast(om.getForceSet().get("lifter"))
+    p = read_osim(DATA / name, formulation="opensim4")["lifter"]
+    for field, xml in XML4.items():
+        assert getattr(p, field) == getattr(m, f"get_{xml}")(), field
+    assert om.getForceSet().getSize() == 3
+
+
+def test_other_roots_of_a_model_file(tmp_path):
+    """OpenSim reads a document without <OpenSimDocument> as Version 10500 (XMLDocument.cpp) and
+    then refuses it as a model (below 10901, Model.cpp); the message says so and how to upgrade."""
+    text = (DATA / "contact_v40000.osim").read_text()
+    bare = tmp_path / "bare.osim"
+    bare.write_text(text.replace('<OpenSimDocument Version="40000">', "").replace("</OpenSimDocument>", ""))
+    with pytest.raises(FileFormatError) as ei:
+        read_osim(bare)
+    msg = str(ei.value)
+    assert str(bare) in msg and "version 10500" in msg and "OpenSim 4.6 refuses too" in msg and "OpenSim 3.3" in msg
+    other = tmp_path / "other.osim"
+    other.write_text("<ControlSet><objects/></ControlSet>")
+    with pytest.raises(FileFormatError, match=r"root element is <ControlSet>, expected <OpenSimDocument> \(not an"):
+        read_osim(other)
+
+
+def test_opensim_refuses_a_bare_model_too(tmp_path):
+    osim = _import_opensim()
+    for rel in ("contact_v40000.osim", "models/legacy_v20302_arm26.osim"):
+        text = (DATA / rel).read_text()
+        bare = tmp_path / f"bare_{Path(rel).name}"
+        bare.write_text(re.sub(r"<OpenSimDocument[^>]*>", "", text).replace("</OpenSimDocument>", ""))
+        with pytest.raises(RuntimeError):
+            osim.Model(str(bare))
+        with pytest.raises(FileFormatError, match="OpenSim 4.6 refuses too"):
+            read_osim(bare)

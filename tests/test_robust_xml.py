@@ -58,6 +58,56 @@ def test_even_a_harmless_entity_is_refused(tmp_path):
         read_osim(path)
 
 
+@pytest.mark.parametrize(
+    "declare, tag",
+    [
+        ('xmlns:inc="http://www.w3.org/2001/XInclude"', "inc:include"),  # any prefix
+        ('xmlns="http://www.w3.org/2001/XInclude"', "include"),  # the default namespace
+    ],
+)
+def test_xinclude_is_refused_under_any_prefix(tmp_path, declare, tag):
+    path = _osim(tmp_path, inside=f'<max_isometric_force><{tag} {declare} href="/etc/hostname" parse="text"/>'
+                                  "</max_isometric_force>")
+    with pytest.raises(FileFormatError, match=f"XInclude element <{tag}>, which is not followed"):
+        read_osim(path)
+
+
+def test_the_xinclude_namespace_is_followed_in_scope_only(tmp_path):
+    """A declaration holds for its element and what it encloses; a prefix bound to another namespace
+    further in, a name after the declaring element's end, an unprefixed name whose default namespace
+    is undeclared again, are ordinary elements."""
+    after = ('<G xmlns:xi="http://www.w3.org/2001/XInclude"><H xmlns:xi="urn:other"><xi:include/></H></G>'
+             "<xi:include/><p:J xmlns='http://www.w3.org/2001/XInclude' xmlns:p='urn:p'><K xmlns=''/></p:J>")
+    assert read_osim(_osim(tmp_path, after=after)).names == ["m"]
+
+
+# -- names: every name XML 1.0 allows, no namespace processing -------------------------------------
+@pytest.mark.parametrize(
+    "name",
+    ["HuntCrossleyForce::ContactParametersSet", "ElasticFoundationForce::ContactParameters", "a:b:c", ":lead",
+     "trail:", "_x.y-z", "Müskel", "名前", "xmlns:thing"],
+)
+def test_any_xml_name_is_read(tmp_path, name):
+    """OpenSim's parser has no namespaces: '::' (its contact parameters), several or leading colons,
+    an undeclared prefix are plain XML 1.0 names, and so is any letter of any script."""
+    model = read_osim(_osim(tmp_path, after=f'<{name} {name}="1"><stiffness>1e8</stiffness></{name}>'))
+    assert model.names == ["m"] and float(model["m"].max_isometric_force) == 1200.0
+
+
+def test_a_default_namespace_does_not_rename_the_elements(tmp_path):
+    """With namespace processing <OpenSimDocument xmlns="..."> became '{...}OpenSimDocument'
+    ('not an OpenSim file'); OpenSim reads it as <OpenSimDocument>."""
+    path = _osim(tmp_path)
+    path.write_text(path.read_text().replace('Version="40000"', 'Version="40000" xmlns="urn:x" xmlns:p="urn:p"'))
+    assert read_osim(path).version == 40000
+
+
+def test_a_name_xml_refuses_is_still_malformed(tmp_path):
+    path = _osim(tmp_path, after="<1abc/>")
+    with pytest.raises(FileFormatError, match=r"malformed XML \(not well-formed \(invalid token\): line 2"):
+        read_osim(path)
+
+
 # -- linear time ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("where", ["comment", "text"])
 def test_a_64_mb_token_parses_in_linear_time(tmp_path, where):

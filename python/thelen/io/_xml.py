@@ -1,5 +1,12 @@
 """Shared helpers for the OpenSim XML readers: parsing, text values, errors.
 
+Files are read as XML 1.0 without namespace processing, as OpenSim reads
+them (its parser, TinyXML, knows no namespaces): an element name is any
+name XML 1.0 allows, colons included, so OpenSim's
+``<HuntCrossleyForce::ContactParametersSet>`` and
+``<ElasticFoundationForce::ContactParametersSet>`` (the parameters of its
+contact forces) are plain names, not malformed prefixed names.
+
 Parsing is linear in the file's size: the whole file (at most
 :data:`MAX_XML_BYTES`) is handed to expat in one call, so that a huge
 single token (a comment, a text, an attribute) is scanned once; fed in
@@ -7,38 +14,105 @@ small chunks, as ``ElementTree.parse`` does, expat older than 2.6 rescans
 such a token from its start at every chunk (quadratic time). OpenSim files
 have neither a document type declaration nor XInclude, so both are refused:
 a ``<!DOCTYPE ...>`` (with it go entity declarations, the "billion laughs"
-expansion and external entities) and any element of the XInclude namespace.
+expansion and external entities) and any element of the XInclude namespace
+(an element whose prefix, or the default namespace for an unprefixed name,
+is bound to ``http://www.w3.org/2001/XInclude`` by an ``xmlns`` attribute in
+scope: the namespace declarations are followed by hand for this one check).
+
+Roots (:func:`parse_document`): OpenSim (``XMLDocument.cpp``,
+``updateDocumentVersion``) reads a document whose root is
+``<OpenSimDocument Version="N">`` as version N, and a document with any
+other root as version 10500 ("old version pre 1.6"), the root itself being
+the object. :data:`UNWRAPPED_VERSION` is that 10500. A reader names the bare
+roots it accepts (``<ControlSet>``: OpenSim 4.6 reads such controls files,
+and opensim-core's own ForwardTool test resources are such files); a bare
+``<Model>`` is refused, with the reason, since OpenSim 4.6 refuses every
+model file below version 10901 ("Please open model and save it in OpenSim
+version 3.3 to upgrade", ``Model.cpp``).
 """
 
 from __future__ import annotations
 
 import os
 import xml.etree.ElementTree as ET
+import xml.parsers.expat as expat
 from pathlib import Path
 
 from ..errors import FileFormatError
 from ._numbers import cut, decimal, shown, why_not
 
-__all__ = ["parse_document", "leaf_text", "value_text", "parse_float", "parse_bool", "MAX_XML_BYTES"]
+__all__ = ["parse_document", "leaf_text", "value_text", "parse_float", "parse_bool", "MAX_XML_BYTES", "UNWRAPPED_VERSION"]
 
 #: The largest XML file read (bytes): 1 GiB. OpenSim models are a few MB.
 MAX_XML_BYTES = 1 << 30
 
 XINCLUDE_NS = "http://www.w3.org/2001/XInclude"
 
+#: The version OpenSim gives a document whose root is not ``<OpenSimDocument>``.
+UNWRAPPED_VERSION = 10500
+
 
 class _Refused(Exception):
     """Raised from inside the parser by what an OpenSim file never holds."""
 
 
-class _Builder(ET.TreeBuilder):
-    """The standard tree builder, refusing a document type declaration as soon as expat sees it."""
+class _Builder:
+    """An ElementTree built from expat's events, refusing what OpenSim files never hold.
 
-    def doctype(self, name: str, pubid: str | None, system: str | None) -> None:
+    Namespace declarations (``xmlns``, ``xmlns:p`` attributes) are kept in
+    scope only to recognise an XInclude element; they stay ordinary
+    attributes of the tree, as in OpenSim.
+    """
+
+    def __init__(self) -> None:
+        self.tree = ET.TreeBuilder()
+        self.bound: dict[str, str] = {}  # prefix ('' the default namespace) -> URI, in scope
+        self.undo: list[list[tuple[str, str | None]] | None] = []  # per open element: the bindings it replaced
+
+    def start(self, tag: str, attrs: dict[str, str]) -> None:
+        replaced = None
+        for key, value in attrs.items():
+            if key == "xmlns" or key.startswith("xmlns:"):
+                prefix = key[6:]
+                if replaced is None:
+                    replaced = []
+                replaced.append((prefix, self.bound.get(prefix)))
+                self.bound[prefix] = value
+        self.undo.append(replaced)
+        if self.bound and self.bound.get(tag.split(":", 1)[0] if ":" in tag else "") == XINCLUDE_NS:
+            raise _Refused(f"holds an XInclude element <{cut(tag)}>, which is not followed (refused)")
+        self.tree.start(tag, attrs)
+
+    def end(self, tag: str) -> None:
+        self.tree.end(tag)
+        replaced = self.undo.pop()
+        if replaced is not None:
+            for prefix, before in reversed(replaced):
+                if before is None:
+                    del self.bound[prefix]
+                else:
+                    self.bound[prefix] = before
+
+    @staticmethod
+    def doctype(name: str, system: str | None, public: str | None, internal: int) -> None:
         raise _Refused(
             f"has a document type declaration <!DOCTYPE {name} ...>, which OpenSim files never have "
             "(refused: entity declarations and external entities are not read)"
         )
+
+
+def _parse_bytes(data: bytes) -> ET.Element:
+    """The root element of a document, parsed in one call, without namespace processing."""
+    builder = _Builder()
+    parser = expat.ParserCreate()  # no namespace_separator: no namespace processing
+    parser.buffer_text = True
+    parser.buffer_size = 1 << 20
+    parser.StartElementHandler = builder.start
+    parser.EndElementHandler = builder.end
+    parser.CharacterDataHandler = builder.tree.data
+    parser.StartDoctypeDeclHandler = builder.doctype
+    parser.Parse(data, True)
+    return builder.tree.close()
 
 
 def _read_bytes(p: Path) -> bytes:
@@ -62,39 +136,47 @@ def _read_bytes(p: Path) -> bytes:
 def parse_xml(p: Path) -> ET.Element:
     """The root element of an XML file, parsed in linear time; FileFormatError naming the file."""
     data = _read_bytes(p)
-    parser = ET.XMLParser(target=_Builder())
     try:
-        parser.feed(data)
-        root = parser.close()
+        return _parse_bytes(data)
     except _Refused as exc:
         raise FileFormatError(f"{p}: {exc}") from None
-    except ET.ParseError as exc:
+    except expat.ExpatError as exc:
         raise FileFormatError(f"{p}: malformed XML ({exc})") from None
     except LookupError as exc:  # encoding="bogus"
         raise FileFormatError(f"{p}: cannot decode the file: {exc} (OpenSim files are UTF-8)") from None
     except ValueError as exc:  # e.g. multi-byte encodings that expat does not support
         raise FileFormatError(f"{p}: cannot decode the file: {exc} (OpenSim files are UTF-8)") from None
-    include = root.find(f".//{{{XINCLUDE_NS}}}*")
-    if include is not None:
-        local = include.tag.split("}", 1)[1]
-        raise FileFormatError(f"{p}: holds an XInclude element <xi:{local}>, which is not followed (refused)")
-    return root
 
 
-def parse_document(path: str | os.PathLike, expect: str) -> tuple[Path, int, ET.Element]:
+def parse_document(path: str | os.PathLike, expect: str, bare: bool = False) -> tuple[Path, int, ET.Element]:
     """Parse an ``<OpenSimDocument Version="N">`` file and return its ``expect`` child.
 
-    Returns ``(path, version, element)``. Raises FileFormatError naming the
-    file for a missing, unreadable or too large file, malformed XML, a
-    refused construct (see the module docstring), a root that is not
-    ``OpenSimDocument``, a missing or non-integer ``Version`` attribute, and a
-    document without an ``expect`` element directly under the root.
+    Returns ``(path, version, element)``. With ``bare=True`` a document whose
+    root is ``expect`` itself is read too, as OpenSim reads it: version
+    :data:`UNWRAPPED_VERSION` (10500), the root being the element. Raises
+    FileFormatError naming the file for a missing, unreadable or too large
+    file, malformed XML, a refused construct (see the module docstring), a
+    root that is neither ``OpenSimDocument`` nor (with ``bare``) ``expect``,
+    a bare ``expect`` root without ``bare`` (OpenSim 4.6 refuses such a model
+    file; the message says how to upgrade it), a missing or non-integer
+    ``Version`` attribute, and a document without an ``expect`` element
+    directly under the root.
     """
     p = Path(path)
     root = parse_xml(p)
-    if root.tag != "OpenSimDocument":
+    if root.tag == expect and bare:
+        return p, UNWRAPPED_VERSION, root
+    if root.tag == expect:
         raise FileFormatError(
-            f"{p}: the root element is <{cut(root.tag)}>, expected <OpenSimDocument> (not an OpenSim file)"
+            f"{p}: the root element is <{expect}> with no <OpenSimDocument Version=...> around it, OpenSim's format "
+            f"before 1.6 (version {UNWRAPPED_VERSION}), which OpenSim 4.6 refuses too: open and save the file in "
+            f"OpenSim 3.3 to upgrade it, or put it inside <OpenSimDocument Version=\"N\">...</OpenSimDocument> with "
+            "the version of the OpenSim that wrote it (e.g. 30000 for 3.x)"
+        )
+    if root.tag != "OpenSimDocument":
+        also = f" or <{expect}>" if bare else ""
+        raise FileFormatError(
+            f"{p}: the root element is <{cut(root.tag)}>, expected <OpenSimDocument>{also} (not an OpenSim file)"
         )
     raw = root.get("Version")
     if raw is None:

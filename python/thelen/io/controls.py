@@ -1,7 +1,9 @@
 """Read excitations from an OpenSim ControlSet file (``controls.xml``).
 
 CMC writes one ``<ControlLinear name="MUSCLE.excitation">`` per actuator,
-under ``<OpenSimDocument><ControlSet><objects>``, with its nodes in
+under ``<OpenSimDocument><ControlSet><objects>`` (a file whose root is the
+``<ControlSet>`` itself, as older OpenSim wrote them, is read too, as OpenSim
+4.6 reads it: see ``thelen.io._xml``), with its nodes in
 ``<x_nodes><ControlLinearNode><t>..</t><value>..</value></ControlLinearNode>``.
 ``use_steps=true`` means a step function: node i+1's value holds on
 ``(t_i, t_i+1]`` (``OpenSim/Simulation/Control/ControlLinear.cpp``), which is
@@ -83,7 +85,7 @@ def _control_linear(where: str, el: ET.Element, default: ET.Element | None) -> S
 
 def read_controls(path: str | os.PathLike) -> dict[str, Signal]:
     """The controls of a ControlSet file: {name as written: Signal}, in file order."""
-    p, _version, cset = parse_document(path, "ControlSet")
+    p, _version, cset = parse_document(path, "ControlSet", bare=True)
     defaults = _defaults(cset)
     objects = cset.find("objects")
     if objects is None:

@@ -103,7 +103,9 @@ read. A property of the model (one of the names above) that holds child
 elements instead of a number is an error, never a silent default.
 
 All problems raise :class:`~thelen.errors.FileFormatError` with the file
-name: a missing file, malformed XML, no ``<Model>`` or ``<ForceSet>``, a
+name: a missing file, malformed XML, no ``<OpenSimDocument>`` root (a bare
+``<Model>`` root is OpenSim's format before 1.6, which OpenSim 4.6 refuses
+too), no ``<Model>`` or ``<ForceSet>``, a
 muscle without a name, duplicate muscle names, a non-numeric or invalid
 value (naming the muscle, the property and the rule), a number that is not
 ASCII decimal (``1_000``, non-ASCII digits), a parameter holding child elements.
