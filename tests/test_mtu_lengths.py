@@ -204,3 +204,137 @@ def test_cli_errors_and_no_partial_output(opensim, tmp_path):
     one_line_error(run("mtu-lengths", MODEL, MOT, "-o", out, "--speed-output", out), "refusing to overwrite")
     assert not out.exists()
     assert "Examples" in run("mtu-lengths", "--help").output and "mtu-lengths" in run("--help").output
+
+
+# -- a lying inDegrees header -----------------------------------------------------------------------------------
+def _lying_copy(tmp_path):
+    """CMC's coordinates in degrees under a header that says inDegrees=no, as some OpenSim versions wrote them."""
+    text = MOT.read_text()
+    assert "inDegrees=yes" in text
+    lying = tmp_path / "lying_Kinematics_q.sto"
+    lying.write_text(text.replace("inDegrees=yes", "inDegrees=no"))
+    return lying
+
+
+def test_a_lying_indegrees_header_is_refused_naming_the_file_column_and_fix(opensim, tmp_path):
+    """Before: read as radians, lengthening speeds of 15 m/s, exit 0. Now a FileFormatError."""
+    from thelen.io import mtu_lengths
+
+    lying = _lying_copy(tmp_path)
+    with pytest.raises(FileFormatError) as ei:
+        mtu_lengths(MODEL, lying)
+    msg = str(ei.value)
+    assert str(lying) in msg and "the header says inDegrees=no" in msg and "column 'knee_angle_r'" in msg
+    assert "cannot be radians" in msg and "--in-degrees yes" in msg and "in_degrees=True" in msg
+    # the CLI: one line, nothing written
+    out = tmp_path / "lengths.sto"
+    one_line_error(run("mtu-lengths", MODEL, lying, "-o", out), str(lying), "knee_angle_r", "--in-degrees yes")
+    assert not out.exists()
+
+
+def test_in_degrees_overrides_the_header(opensim, reference, tmp_path):
+    from thelen.io import mtu_lengths
+
+    lying = _lying_copy(tmp_path)
+    r = mtu_lengths(MODEL, lying, in_degrees=True)
+    assert np.array_equal(r.mtu_length, mtu_lengths(MODEL, MOT).mtu_length)
+    assert any("in_degrees=True overrides its header (inDegrees=no)" in n for n in r.notes)
+    # radians anyway, unchecked (a crank may turn past 2 pi): what the user asked, said in the notes
+    rad = mtu_lengths(MODEL, lying, ["soleus_r"], in_degrees=False)
+    assert any("in_degrees=False: rotational values read as radians, as its header says" in n for n in rad.notes)
+    assert np.abs(rad.mtu_length[0] - r.mtu_length[MUSCLES.index("soleus_r")]).max() > 1e-3
+    with pytest.raises(TypeError, match="in_degrees must be True, False or None"):
+        mtu_lengths(MODEL, MOT, in_degrees="yes")
+    res = run("mtu-lengths", MODEL, lying, "-o", tmp_path / "l.sto", "--in-degrees", "yes")
+    assert res.exit_code == 0, res.output
+    assert "overrides its header" in res.stdout
+    assert np.array_equal(read_sto(tmp_path / "l.sto").column("soleus_r"), r.mtu_length[MUSCLES.index("soleus_r")])
+
+
+def test_values_far_outside_a_coordinates_range_cannot_be_radians(opensim, tmp_path):
+    """Small angles in degrees (within 2 pi) are caught by the model's ranges: knee_angle_r's range is
+    [-2.094, 0.1745] rad, and 3 'rad' is more than 1 rad beyond it."""
+    from thelen.io import mtu_lengths
+
+    mot = read_sto(MOT)
+    data = mot.data.copy()
+    for name in ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r"):
+        data[:, mot.labels.index(name)] = np.radians(data[:, mot.labels.index(name)])
+    data[:, mot.labels.index("knee_angle_r")] = 3.0
+    table = StoTable(mot.time, data, mot.labels, metadata={"inDegrees": "no"}, in_degrees=False, name="q")
+    with pytest.raises(FileFormatError, match=r"the motion table 'q': the header says inDegrees=no .* knee_angle_r .*reaches 3, "
+                                              r"more than 1 rad outside its range in the model, \[-2.094, 0.1745\] rad"):
+        mtu_lengths(MODEL, table)
+
+
+# -- --speeds: the coordinates' speeds from a file, as CMC's ---------------------------------------------------------
+ROTATIONAL = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+
+
+def _kinematics_u(tmp_path, in_degrees=True, header=True):
+    """CMC's *_Kinematics_u.sto of the trial: a column per coordinate (degrees/s), from the states' speeds
+    (8 decimals, as CMC writes)."""
+    from thelen.io import write_sto
+
+    st = read_sto(STATES)
+    cols = {}
+    for label in st.labels:
+        if label.endswith("/speed"):
+            name = label.split("/")[-2]
+            v = st.column(label)
+            cols[name] = np.round(np.degrees(v), 8) if name in ROTATIONAL else v
+    path = tmp_path / "leg6dof9musc_CMC_Kinematics_u.sto"
+    write_sto(path, StoTable.from_columns(st.time, cols, name="Speeds"), name="Speeds", in_degrees=in_degrees if header else False)
+    return path
+
+
+def test_speeds_from_a_kinematics_u_file_are_opensims(opensim, reference, tmp_path):
+    """With CMC's speeds the lengthening speeds are OpenSim's MuscleAnalysis's to the files' digits
+    (measured 3.5e-10 m/s), where the spline of the coordinates was 1.1e-3 m/s off."""
+    from thelen.io import mtu_lengths
+
+    t, lengths, speeds = reference
+    u = _kinematics_u(tmp_path)
+    r = mtu_lengths(MODEL, MOT, speeds=u)
+    assert r.speed_source == f"the coordinates' speeds in {u} (at the motion's rows)"
+    assert "speeds: inDegrees=yes: rotational values converted from degrees to radians" in r.notes
+    assert np.abs(r.mtu_speed - speeds).max() < 1e-9
+    assert np.array_equal(r.mtu_length, mtu_lengths(MODEL, MOT).mtu_length)
+    # a states file's '.../speed' columns work the same (and its rows beyond the motion's are ignored)
+    s = mtu_lengths(MODEL, StoTable(t[:100], read_sto(MOT).data[:100], read_sto(MOT).labels, in_degrees=True), speeds=STATES)
+    assert np.abs(s.mtu_speed - speeds[:, :100]).max() < 1e-9
+    # the CLI
+    out, spd = tmp_path / "l.sto", tmp_path / "s.sto"
+    res = run("mtu-lengths", MODEL, MOT, "--speeds", u, "-o", out, "--speed-output", spd)
+    assert res.exit_code == 0, res.output
+    assert f"speeds: the coordinates' speeds in {u}" in res.stdout
+    assert np.array_equal(read_sto(spd).column("soleus_r"), r.mtu_speed[MUSCLES.index("soleus_r")])
+
+
+def test_speeds_file_errors(opensim, tmp_path):
+    from thelen.io import mtu_lengths
+
+    u = _kinematics_u(tmp_path)
+    with pytest.raises(ValueError, match="speeds= gives the coordinates' speeds; speed_method='spline'"):
+        mtu_lengths(MODEL, MOT, speed_method="spline", speeds=u)
+    # degrees per second under inDegrees=no: 57 times the coordinate's rate of change
+    wrong = _kinematics_u(tmp_path, in_degrees=False)
+    with pytest.raises(FileFormatError, match=r"column 'pelvis_tilt': the speeds of rotational coordinate pelvis_tilt, read as "
+                                              r"radians, are 57.3 times its rate of change .* degrees per second"):
+        mtu_lengths(MODEL, MOT, speeds=wrong)
+    # a missing coordinate, a time not in the file, a non-finite speed
+    st = read_sto(u)
+    keep = [j for j, x in enumerate(st.labels) if x != "ankle_angle_r"]
+    with pytest.raises(FileFormatError, match=r"the speeds table 'u': no speed column for coordinate ankle_angle_r \(tried"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time, st.data[:, keep], [st.labels[j] for j in keep], in_degrees=True, name="u"))
+    with pytest.raises(FileFormatError, match=r"no row at t = 0.83 s \(row 1 of the motion"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time[1:], st.data[1:], st.labels, in_degrees=True, name="u"))
+    data = st.data.copy()
+    data[3, st.labels.index("knee_angle_r")] = np.inf
+    with pytest.raises(FileFormatError, match=r"column 'knee_angle_r', row 4 .*inf is not a finite speed"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time, data, st.labels, in_degrees=True, name="u"))
+    out = tmp_path / "l.sto"
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", u, "--speed-method", "central", "-o", out), "leave out --speed-method")
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", tmp_path / "none.sto", "-o", out), "no such file (the speeds)")
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", u, "-o", u), "refusing to overwrite")
+    assert not out.exists()

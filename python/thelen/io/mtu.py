@@ -25,9 +25,25 @@ Decisions:
 * Units: with ``inDegrees=yes`` in the header the values (and speeds) of
   the rotational coordinates are converted from degrees to radians, as
   OpenSim does (translational and coupled coordinates are taken as they
-  are). A header without ``inDegrees`` is read as radians, unless a
-  rotational coordinate exceeds 2 pi in magnitude, which is then an error
-  (most likely degrees: add ``inDegrees=yes``).
+  are). A header saying ``inDegrees=no``, or without ``inDegrees``, is
+  read as radians, unless a rotational coordinate holds a value that
+  cannot be radians: more than 2 pi in magnitude, or more than 1 rad
+  (57 degrees) outside the coordinate's range in the model. That is a
+  FileFormatError naming the file, the column and the fix, never a silent
+  conversion: CMC's ``*_Kinematics_q.sto`` of some OpenSim versions say
+  ``inDegrees=no`` and hold degrees. ``in_degrees=True``/``False``
+  (``--in-degrees yes|no``) overrides the header, of the motion and of the
+  ``speeds`` file alike, without that check (a crank may turn past 2 pi);
+  ``notes`` says so.
+* ``speeds`` (``--speeds``): a table of the coordinates' speeds at the
+  motion's rows, as CMC writes them (``*_Kinematics_u.sto``: a column per
+  coordinate, by name; or a states file: ``.../speed``, 2.x ``NAME_u``),
+  used instead of any differentiation. Every motion time must be a row of
+  it (within 1e-8 s; its other rows are ignored), every coordinate taken
+  from the motion needs its column, values must be finite. Its rotational
+  speeds follow its own ``inDegrees`` (or ``in_degrees``); speeds that are
+  about 57 times (or 1/57 of) the coordinates' own rate of change, a
+  degrees/radians mix-up, are a FileFormatError naming the column.
 * Speeds (``speed_method``): ``"motion"`` takes the coordinates' speeds
   from the motion itself (4.x states ``.../speed``, 2.x ``NAME_u``);
   ``"spline"`` differentiates each coordinate in time as the derivative of
@@ -38,7 +54,8 @@ Decisions:
   ``edge_order=2``; local: a kink or a noisy sample does not spread, but it
   is less accurate on smooth motions). ``"auto"`` (the default) is
   ``"motion"`` when the motion holds a speed for every coordinate it needs,
-  else ``"spline"``. No smoothing is applied (OpenSim's AnalyzeTool fits GCV
+  else ``"spline"``; with ``speeds`` the speeds are the file's (the
+  method must then be ``"auto"``). No smoothing is applied (OpenSim's AnalyzeTool fits GCV
   smoothing splines instead, optionally low-pass filtered): filter noisy
   kinematics first. Measured against OpenSim 4.6 on the coordinates' own
   speeds (CMC trials): leg6dof9musc from its ``.mot`` (degrees, 8 decimals):
@@ -65,6 +82,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import FileFormatError, UnknownMuscleError
+from .align import TIME_TOL
 from .sto import StoTable, read_sto, write_sto
 
 __all__ = ["mtu_lengths", "MtuLengths", "SPEED_METHODS"]
@@ -141,13 +159,13 @@ class MtuLengths:
                 f"speeds: {self.speed_source})")
 
 
-def _motion_table(motion: Any) -> StoTable:
+def _motion_table(motion: Any, what: str = "motion") -> StoTable:
     if isinstance(motion, StoTable):
         table = motion
     elif isinstance(motion, (str, os.PathLike)):
         table = read_sto(motion)  # FileFormatError for a malformed file, a time that does not increase...
     else:
-        raise TypeError(f"mtu_lengths: motion must be a .mot/.sto path or a StoTable, got {type(motion).__name__}")
+        raise TypeError(f"mtu_lengths: {what} must be a .mot/.sto path or a StoTable, got {type(motion).__name__}")
     where = str(table.path) if table.path is not None else f"the motion table {table.name!r}"
     t = table.time
     if t.size == 0:
@@ -186,6 +204,8 @@ def mtu_lengths(
     muscles: Sequence[str] | None = None,
     *,
     speed_method: str = "auto",
+    in_degrees: bool | None = None,
+    speeds: Any = None,
 ) -> MtuLengths:
     """Muscle-tendon lengths and lengthening speeds of ``model``'s muscles along ``motion`` (module docstring).
 
@@ -193,13 +213,24 @@ def mtu_lengths(
     ``.mot``/``.sto`` path or a :class:`StoTable` of coordinates (inverse
     kinematics output, or a states file). ``muscles``: names (default: every
     muscle of the model, of any type). ``speed_method``: ``"auto"``,
-    ``"motion"``, ``"spline"`` or ``"central"``. Returns an
-    :class:`MtuLengths`; :meth:`MtuLengths.write` writes the two tables.
+    ``"motion"``, ``"spline"`` or ``"central"``. ``in_degrees``: True or
+    False overrides the files' ``inDegrees`` (None: the headers, checked).
+    ``speeds``: a ``.sto`` path or :class:`StoTable` of the coordinates'
+    speeds at the motion's rows (CMC's ``*_Kinematics_u.sto``, a states
+    file). Returns an :class:`MtuLengths`; :meth:`MtuLengths.write` writes
+    the two tables.
     """
     if speed_method not in SPEED_METHODS:
         raise ValueError(f"mtu_lengths: speed_method must be one of {', '.join(SPEED_METHODS)}, got {speed_method!r}")
+    if in_degrees is not None and not isinstance(in_degrees, (bool, np.bool_)):
+        raise TypeError(f"mtu_lengths: in_degrees must be True, False or None, got {in_degrees!r}")
+    if speeds is not None and speed_method != "auto":
+        raise ValueError(f"mtu_lengths: speeds= gives the coordinates' speeds; speed_method={speed_method!r} "
+                         "would give others (leave it 'auto')")
     table = _motion_table(motion)
     where = str(table.path) if table.path is not None else f"the motion table {table.name!r}"
+    units = None if in_degrees is None else bool(in_degrees)
+    speed_table = None if speeds is None else _motion_table(speeds, "speeds")
     osim = _opensim()
     logger = osim.Logger
     level = logger.getLevelString()
@@ -207,14 +238,15 @@ def mtu_lengths(
     try:
         m, model_name = _load_model(osim, model)
         state = m.initSystem()
-        return _compute(osim, m, model_name, state, table, where, muscles, speed_method)
+        return _compute(osim, m, model_name, state, table, where, muscles, speed_method, units, speed_table)
     finally:
         # restoring Info (or lower) would itself log "Set log level to Info." (and create opensim.log): Warn then
         quiet = level.lower() in ("warn", "warning", "error", "critical", "off")
         logger.setLevelString(level if quiet else "warn")
 
 
-def _compute(osim, m, model_name: str, state, table: StoTable, where: str, muscles, speed_method: str) -> MtuLengths:
+def _compute(osim, m, model_name: str, state, table: StoTable, where: str, muscles, speed_method: str,
+             units: bool | None, speed_table: StoTable | None) -> MtuLengths:
     cs = m.getCoordinateSet()
     coords = [cs.get(i) for i in range(cs.getSize())]
     ms = m.getMuscles()
@@ -261,53 +293,34 @@ def _compute(osim, m, model_name: str, state, table: StoTable, where: str, muscl
         )
     used = [c for c in coords if c.getName() in value_col]
 
-    has_inDegrees = any(k.lower() == "indegrees" for k in table.metadata)
     q: dict[str, np.ndarray] = {}
     for c in used:
         name = c.getName()
-        v = table.column(value_col[name]).astype(float)
-        bad = ~np.isfinite(v)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise FileFormatError(f"{where}: column {value_col[name]!r}, row {k + 1} (t = {table.time[k]:g} s): "
-                                  f"{float(v[k])!r} is not a finite coordinate value")
-        q[name] = v
-    rotational = [c.getName() for c in used if c.getMotionType() == _ROTATIONAL]
-    if table.in_degrees:
-        scale = math.pi / 180.0
-        notes.append("inDegrees=yes: rotational coordinates converted from degrees to radians")
-    else:
-        scale = 1.0
-        if not has_inDegrees:
-            big = [n for n in rotational if np.abs(q[n]).max() > 2 * math.pi]
-            if big:
-                raise FileFormatError(
-                    f"{where}: the header has no inDegrees line and rotational coordinate {big[0]} reaches "
-                    f"{float(np.abs(q[big[0]]).max()):g}, more than 2 pi: are the angles in degrees? add inDegrees=yes "
-                    "(or inDegrees=no) to the header")
-            notes.append("no inDegrees line in the header: coordinates read as radians")
-    for n in rotational:
-        q[n] = q[n] * scale
+        q[name] = _finite(table, where, value_col[name], "coordinate value")
+    rotational = [c for c in used if c.getMotionType() == _ROTATIONAL]
+    scale = _units(table, where, "motion", units, [(c, value_col[c.getName()], q[c.getName()]) for c in rotational], notes)
+    for c in rotational:
+        q[c.getName()] = q[c.getName()] * scale
 
     t = table.time.astype(float)
     method = speed_method
-    if method == "auto":
+    if speed_table is not None:
+        method = "file"
+    elif method == "auto":
         method = "motion" if all(c.getName() in speed_col for c in used) else "spline"
     u: dict[str, np.ndarray] = {}
-    if method == "motion":
+    if method == "file":
+        assert speed_table is not None
+        u, source = _file_speeds(speed_table, where, used, rotational, q, t, units, notes)
+    elif method == "motion":
         lacking = [c.getName() for c in used if c.getName() not in speed_col]
         if lacking:
             raise FileFormatError(f"{where}: speed_method 'motion': no speed column for coordinate"
                                   f"{'s' if len(lacking) > 1 else ''} {', '.join(lacking)} (tried '.../speed' and 'NAME_u')")
+        rot = {c.getName() for c in rotational}
         for c in used:
             name = c.getName()
-            v = table.column(speed_col[name]).astype(float)
-            bad = ~np.isfinite(v)
-            if bad.any():
-                k = int(np.argmax(bad))
-                raise FileFormatError(f"{where}: column {speed_col[name]!r}, row {k + 1} (t = {t[k]:g} s): "
-                                      f"{float(v[k])!r} is not a finite speed")
-            u[name] = v * (scale if name in rotational else 1.0)
+            u[name] = _finite(table, where, speed_col[name], "speed") * (scale if name in rot else 1.0)
         source = f"the coordinates' speeds in {where}"
     else:
         if t.size < 2:
@@ -348,3 +361,108 @@ def _compute(osim, m, model_name: str, state, table: StoTable, where: str, muscl
                               f"t = {t[j]:g} s (row {j + 1}): check the coordinates there")
     version = getattr(osim, "__version__", "unknown")
     return MtuLengths(t, names, lengths, speeds, source, model_name, where, str(version), notes)
+
+
+# -- units and speeds files ------------------------------------------------------------------------------------
+#: How far outside a rotational coordinate's range (rad) a value may be and still be read as radians.
+RANGE_MARGIN = 1.0
+_DEG = math.pi / 180.0
+
+
+def _finite(table: StoTable, where: str, col: str, what: str) -> np.ndarray:
+    v = table.column(col).astype(float)
+    bad = ~np.isfinite(v)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise FileFormatError(f"{where}: column {col!r}, row {k + 1} (t = {table.time[k]:g} s): {float(v[k])!r} is not a "
+                              f"finite {what}")
+    return v
+
+
+def _not_radians(c, v: np.ndarray) -> tuple[float, str] | None:
+    """(the value, why) if the values ``v`` of rotational coordinate ``c`` cannot be radians, else None."""
+    peak = float(v[int(np.argmax(np.abs(v)))])
+    lo, hi = float(c.getRangeMin()), float(c.getRangeMax())
+    ranged = math.isfinite(lo) and math.isfinite(hi) and lo <= hi
+    rng = f"[{lo:.4g}, {hi:.4g}] rad" if ranged else ""
+    if abs(peak) > 2 * math.pi:
+        return peak, "more than 2 pi" + (f" (its range in the model: {rng})" if rng else "")
+    if ranged:
+        out = np.maximum(lo - v, v - hi)
+        k = int(np.argmax(out))
+        if out[k] > RANGE_MARGIN:
+            return float(v[k]), f"more than {RANGE_MARGIN:g} rad outside its range in the model, {rng}"
+    return None
+
+
+def _units(table: StoTable, where: str, what: str, units: bool | None, cols: list, notes: list[str]) -> float:
+    """The factor to radians of the rotational values of ``table`` (``cols``: (coordinate, column, values))."""
+    has_line = any(k.lower() == "indegrees" for k in table.metadata)
+    said = "inDegrees=yes" if table.in_degrees else ("inDegrees=no" if has_line else "no inDegrees line")
+    if units is not None:
+        how = "degrees, converted to radians" if units else "radians"
+        if has_line and units == table.in_degrees:
+            notes.append(f"{what}: in_degrees={units}: rotational values read as {how}, as its header says")
+        else:
+            notes.append(f"{what}: in_degrees={units} overrides its header ({said}): rotational values read as {how}")
+        return _DEG if units else 1.0
+    if table.in_degrees:
+        notes.append(f"{what}: inDegrees=yes: rotational values converted from degrees to radians")
+        return _DEG
+    bad = [(c, col, *why) for c, col, v in cols if (why := _not_radians(c, v)) is not None]
+    if bad:
+        c, col, value, reason = max(bad, key=lambda b: abs(b[2]))
+        head = "the header says inDegrees=no (radians), but" if has_line else "the header has no inDegrees line and"
+        raise FileFormatError(
+            f"{where}: {head} rotational coordinate {c.getName()} (column {col!r}) reaches {value:g}, {reason}, which "
+            "cannot be radians: are the angles in degrees? (CMC's *_Kinematics_q.sto of some OpenSim versions say "
+            "inDegrees=no and hold degrees.) Read them as degrees with --in-degrees yes (Python: in_degrees=True), or "
+            "as radians anyway with --in-degrees no (in_degrees=False), or correct the header's inDegrees line")
+    notes.append(f"{what}: {said if has_line else 'no inDegrees line in the header'}: rotational values read as radians")
+    return 1.0
+
+
+def _file_speeds(st: StoTable, where: str, used: list, rotational: list, q: dict[str, np.ndarray], t: np.ndarray,
+                 units: bool | None, notes: list[str]) -> tuple[dict[str, np.ndarray], str]:
+    """The coordinates' speeds from a speeds table (CMC's *_Kinematics_u.sto, a states file) at the motion's rows."""
+    swhere = str(st.path) if st.path is not None else f"the speeds table {st.name!r}"
+    ts = st.time.astype(float)
+    right = np.clip(np.searchsorted(ts, t), 0, ts.size - 1)
+    left = np.clip(right - 1, 0, ts.size - 1)
+    near = np.where(np.abs(ts[left] - t) <= np.abs(ts[right] - t), left, right)
+    miss = np.abs(ts[near] - t) > TIME_TOL
+    if miss.any():
+        k = int(np.argmax(miss))
+        raise FileFormatError(
+            f"{swhere}: no row at t = {float(t[k])!r} s (row {k + 1} of the motion {where}): the speeds must be at the "
+            f"motion's times (within {TIME_TOL:g} s), as CMC's *_Kinematics_u.sto is beside its *_Kinematics_q.sto")
+    labels = set(st.labels)
+    cols: dict[str, str] = {}
+    for c in used:
+        name, path = c.getName(), c.getAbsolutePathString()
+        col = next((x for x in (f"{path}/speed", f"{name}_u", name) if x in labels), None)
+        if col is not None:
+            cols[name] = col
+    lacking = [c.getName() for c in used if c.getName() not in cols]
+    if lacking:
+        raise FileFormatError(f"{swhere}: no speed column for coordinate{'s' if len(lacking) > 1 else ''} "
+                              f"{', '.join(lacking)} (tried '.../speed', 'NAME_u' and 'NAME')")
+    u = {name: _finite(st, swhere, col, "speed")[near] for name, col in cols.items()}
+    scale = _units(st, swhere, "speeds", units, [], notes)
+    for c in rotational:
+        u[c.getName()] = u[c.getName()] * scale
+    if t.size >= 3:
+        for c in rotational:
+            name = c.getName()
+            rate = np.gradient(q[name], t, edge_order=2)
+            energy = float(np.dot(rate, rate))
+            if not (energy > 0.0 and math.isfinite(energy)):
+                continue
+            ratio = float(np.dot(u[name], rate)) / energy
+            for factor, read, held in ((1 / _DEG, "radians", "degrees"), (_DEG, "degrees", "radians")):
+                if factor / 2.5 < ratio < factor * 2.5:
+                    raise FileFormatError(
+                        f"{swhere}: column {cols[name]!r}: the speeds of rotational coordinate {name}, read as {read}, are "
+                        f"{ratio:.3g} times its rate of change in the motion: they are most likely in {held} per second. "
+                        f"Correct the speeds file's inDegrees line, or give --in-degrees (Python: in_degrees=) for both files")
+    return u, f"the coordinates' speeds in {swhere} (at the motion's rows)"
