@@ -10,7 +10,7 @@ import pytest
 
 from cli_support import one_line_error, run
 from thelen.compare import Comparison, compare, parse_label, unit_of
-from thelen.errors import FileFormatError
+from thelen.errors import FileFormatError, InputError
 from thelen.io import StoTable, read_sto, write_sto
 from thelen.simulation import SimulationResult
 
@@ -205,6 +205,54 @@ def test_cli_compare_errors_are_one_line(tmp_path):
     one_line_error(run("compare", odd_png, STATES, "--plot", odd_png), "refusing to overwrite")
     assert odd_png.read_bytes() == FORWARD.read_bytes()
     one_line_error(run("compare", FORWARD, STATES, "--plot", tmp_path / "x.txt"), ".png")
+
+
+# -- a time window ----------------------------------------------------------------------------------------
+def test_a_time_window_compares_only_its_times():
+    """t0/t1: a start-up transient left out; the rows are those of the whole comparison inside the window."""
+    full = compare(FORWARD, STATES)
+    c = compare(FORWARD, STATES, t0=0.9, t1=1.1)
+    assert c.t.size and c.t[0] >= 0.9 - 1e-8 and c.t[-1] <= 1.1 + 1e-8
+    inside = (full.t >= 0.9 - 1e-8) & (full.t <= 1.1 + 1e-8)
+    assert np.array_equal(c.t, full.t[inside]) and "(the window t0 = 0.9 s, t1 = 1.1 s)" in c.note
+    for key in (("soleus_r", "fiber_length"), ("tib_ant_r", "activation")):
+        d = np.abs(full.result_values[key] - full.reference_values[key])[inside]
+        assert c[key].max_abs_diff == d.max() and c[key].n_times == inside.sum()
+        assert c[key].rms_diff == float(np.sqrt(np.mean(d**2)))
+    only_t0 = compare(FORWARD, STATES, t0=1.0)
+    assert only_t0.t[0] >= 1.0 - 1e-8 and only_t0.t[-1] == full.t[-1] and "(the window t0 = 1 s)" in only_t0.note
+    assert np.array_equal(compare(FORWARD, STATES, t1=5.0).t, full.t)  # a window wider than the span: the span
+    one = compare(FORWARD, STATES, t0=float(full.t[10]), t1=float(full.t[10]))
+    assert one.t.size == 1
+
+
+def test_an_empty_or_inverted_window_is_refused():
+    with pytest.raises(InputError, match=r"compare: the window is inverted: t1 = 0.9 s is before t0 = 1 s") as ei:
+        compare(FORWARD, STATES, t0=1.0, t1=0.9)
+    assert ei.value.field == "t1"
+    st = read_sto(STATES).time
+    with pytest.raises(InputError, match=r"the window t0 = 2 s holds none of the reference times in the span both sides "
+                                         r"cover, \[0.83, 1.239\] s"):
+        compare(FORWARD, STATES, t0=2.0)
+    gap = (float(st[5]) + 1e-6, float(st[6]) - 1e-6)  # between two rows
+    with pytest.raises(InputError, match="holds none of the reference times"):
+        compare(FORWARD, STATES, t0=gap[0], t1=gap[1])
+    with pytest.raises(InputError, match="t0 must be finite"):
+        compare(FORWARD, STATES, t0=float("nan"))
+    with pytest.raises(InputError, match="t1 must be a number"):
+        compare(FORWARD, STATES, t1="1.0")
+
+
+def test_cli_compare_window(tmp_path):
+    res = run("compare", FORWARD, STATES, "--t0", "0.9", "--quantity", "activation")
+    assert res.exit_code == 0, res.output
+    assert "(the window t0 = 0.9 s)" in res.stdout.splitlines()[0]
+    row = compare(FORWARD, STATES, t0=0.9)["soleus_r", "activation"]
+    line = next(ln for ln in res.stdout.splitlines() if ln.startswith("soleus_r"))
+    assert line.split()[2] == f"{row.max_abs_diff:.3g}"
+    one_line_error(run("compare", FORWARD, STATES, "--t0", "1", "--t1", "0.9"), "window is inverted")
+    one_line_error(run("compare", FORWARD, STATES, "--t0", "5"), "holds none of the reference times")
+    one_line_error(run("compare", FORWARD, STATES, "--t1", "inf"), "--t1 must be a finite number")
 
 
 # -- plots -------------------------------------------------------------------------------------

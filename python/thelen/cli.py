@@ -538,6 +538,7 @@ both files cover (--at result: the result's). Where the other file has no
 row at such a time (within 1e-8 s) it is interpolated linearly between its
 neighbouring rows; the first line of the output says how many times that was.
 NaN values (a simulation that failed part-way) are left out and counted.
+--t0/--t1: only the times in that window (e.g. past a start-up transient).
 
 \b
 Output: a table (muscle, quantity, max |diff| and when, RMS diff, the
@@ -549,6 +550,7 @@ Examples:
   thelen compare out.sto leg6dof9musc_CMC_states.sto
   thelen compare out.sto leg6dof9musc_CMC_states.sto --muscle soleus_r,tib_ant_r --plot cmp.png
   thelen compare out.sto leg6dof9musc_CMC_Actuation_force.sto --quantity tendon_force
+  thelen compare out.sto leg6dof9musc_CMC_states.sto --t0 0.9
 """
 
 
@@ -563,9 +565,11 @@ Examples:
               help="Whose times the differences are taken at.")
 @click.option("--bare-quantity", "bare_quantity", metavar="NAME",
               help="The quantity of bare muscle columns ('NAME'), instead of the one the file name implies.")
+@click.option("--t0", "t0", type=FINITE, default=None, metavar="SECONDS", help="Compare from this time on (default: the start of the common span).")
+@click.option("--t1", "t1", type=FINITE, default=None, metavar="SECONDS", help="Compare up to this time (default: the end of the common span).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw both traces per muscle (.png, .pdf or .svg).")
 def compare_command(result: str, reference: str, muscles: Sequence[str], quantities: Sequence[str], at: str,
-                    bare_quantity: str | None, plot_path: str | None) -> None:
+                    bare_quantity: str | None, t0: float | None, t1: float | None, plot_path: str | None) -> None:
     from .compare import compare
 
     res = check_input(result, "the result")
@@ -574,7 +578,7 @@ def compare_command(result: str, reference: str, muscles: Sequence[str], quantit
     _refuse({"--plot": plot_path}, {"RESULT": result, "REFERENCE": reference})
     plot = _plot_module() if png is not None else None
     c = compare(res, ref, muscles=list(muscles) or None, quantities=list(quantities) or None, at=at,
-                bare_quantity=bare_quantity)
+                bare_quantity=bare_quantity, t0=t0, t1=t1)
     with PendingFiles() as files:
         if plot is not None and png is not None:
             files.figure(lambda p, fmt: plot.plot_comparison(c, p, format=fmt, title=f"{res.name} vs {ref.name}"), png)

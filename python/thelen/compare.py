@@ -30,6 +30,15 @@ times that happened. A value that is NaN on either side (a simulation that
 failed part-way) is left out of that quantity's maximum and RMS and counted
 in ``n_missing``; the table flags it.
 
+Window (``t0=``, ``t1=``; ``thelen compare --t0/--t1``): only the times in
+``[t0, t1]`` (within 1e-8 s) are compared, e.g. to leave out a start-up
+transient that would otherwise set most maxima; either bound may be left
+out. The window is taken inside the span both sides cover, and the note
+says it. An inverted window (``t1 < t0``) or one holding none of the times
+compared (outside the common span, or between two rows) is an
+:class:`~thelen.errors.InputError` naming ``t0``/``t1`` and the spans;
+``t0 == t1`` compares the one row at that time, if there is one.
+
 ``thelen.compare`` is the function (as ``thelen.simulate``); the other names
 of this module are imported from it: ``from thelen.compare import traces``.
 
@@ -47,7 +56,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .errors import FileFormatError
+from .errors import FileFormatError, InputError
 
 __all__ = ["compare", "Comparison", "ComparisonRow", "Traces", "traces", "parse_label", "unit_of", "BARE_QUANTITIES",
            "TIME_TOL"]
@@ -370,6 +379,24 @@ def _match_times(src_t: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return np.abs(src_t[near] - t) <= TIME_TOL, near
 
 
+def _window(t0: float | None, t1: float | None) -> str:
+    return ", ".join(f"{name} = {v:.10g} s" for name, v in (("t0", t0), ("t1", t1)) if v is not None)
+
+
+def _check_window(t0: float | None, t1: float | None) -> None:
+    """InputError for a bound that is not a finite number, and for an inverted window."""
+    for name, v in (("t0", t0), ("t1", t1)):
+        if v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise InputError(f"compare: {name} must be a number (s) or None, got {v!r}", field=name)
+        if not math.isfinite(float(v)):
+            raise InputError(f"compare: {name} must be finite, got {v!r}", field=name, value=float(v))
+    if t0 is not None and t1 is not None and t1 < t0:
+        raise InputError(f"compare: the window is inverted: t1 = {t1:.10g} s is before t0 = {t0:.10g} s", field="t1",
+                         value=float(t1))
+
+
 def compare(
     result: Any,
     reference: Any,
@@ -378,6 +405,8 @@ def compare(
     quantities: str | Sequence[str] | None = None,
     at: str = "reference",
     bare_quantity: str | None = None,
+    t0: float | None = None,
+    t1: float | None = None,
 ) -> Comparison:
     """Compare ``result`` with ``reference``, per muscle and quantity (module docstring).
 
@@ -387,7 +416,8 @@ def compare(
     Default: every muscle and quantity both sides have. ``at``:
     ``"reference"`` (default) or ``"result"``, whose times are used.
     ``bare_quantity``: the quantity of bare muscle columns (``NAME``), on
-    either side, instead of the one the file name implies.
+    either side, instead of the one the file name implies. ``t0``, ``t1``:
+    the time window compared (s; default: the whole common span).
 
     >>> import numpy as np
     >>> from thelen.io import StoTable
@@ -401,6 +431,7 @@ def compare(
     """
     if at not in ("reference", "result"):
         raise ValueError(f"compare: at must be 'reference' or 'result', got {at!r}")
+    _check_window(t0, t1)
     want_m = _select(muscles, "muscles")
     want_q = _select(quantities, "quantities")
     res = traces(result, "result", bare_quantity=bare_quantity)
@@ -461,12 +492,17 @@ def compare(
             f"the reference {ref.source} [{ref.t[0]:.10g}, {ref.t[-1]:.10g}] s"
         )
     base, other = (ref, res) if at == "reference" else (res, ref)
-    keep = (base.t >= lo - TIME_TOL) & (base.t <= hi + TIME_TOL)
+    base_name, other_name = ("reference", "result") if at == "reference" else ("result", "reference")
+    keep = (base.t >= max(lo, -math.inf if t0 is None else t0) - TIME_TOL) & (base.t <= min(hi, math.inf if t1 is None else t1) + TIME_TOL)
+    if not keep.any():
+        raise InputError(
+            f"compare: the window {_window(t0, t1)} holds none of the {base_name} times in the span both sides cover, "
+            f"[{lo:.10g}, {hi:.10g}] s (the result {res.source} spans [{res.t[0]:.10g}, {res.t[-1]:.10g}] s, the reference "
+            f"{ref.source} [{ref.t[0]:.10g}, {ref.t[-1]:.10g}] s)", field="t0" if t0 is not None else "t1")
     t = base.t[keep]
     same, index = _match_times(other.t, t)
     n_interp = int((~same).sum())
-    base_name, other_name = ("reference", "result") if at == "reference" else ("result", "reference")
-    span = f"[{t[0]:.10g}, {t[-1]:.10g}] s"
+    span = f"[{t[0]:.10g}, {t[-1]:.10g}] s" + ("" if t0 is None and t1 is None else f" (the window {_window(t0, t1)})")
     if n_interp == 0:
         note = f"compared at the {t.size} {base_name} times in {span}, all of them {other_name} times (no interpolation)"
     else:
