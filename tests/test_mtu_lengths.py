@@ -338,3 +338,75 @@ def test_speeds_file_errors(opensim, tmp_path):
     one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", tmp_path / "none.sto", "-o", out), "no such file (the speeds)")
     one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", u, "-o", u), "refusing to overwrite")
     assert not out.exists()
+
+
+# -- a lengths table that jumps between rows, with no speeds ----------------------------------------------------
+OS3 = DATA / "gait2354_os3x"
+OS3_MODEL = OS3 / "subject01_simbody_adjusted.osim"
+OS3_CONTROLS = OS3 / "subject01_walk1_controls.xml"
+OS3_LENGTHS = OS3 / "subject01_walk1_CMC_MuscleTendonLength_opensim46.sto"
+OS3_SPEEDS = OS3 / "subject01_walk1_CMC_MuscleTendonLengtheningSpeed_opensim46.sto"
+
+
+def test_find_jumps_on_smooth_and_jumping_columns():
+    """Unevenly spaced rows (a cluster microseconds apart, as CMC writes near an event), a turning point,
+    a column that stands still but for its 8th decimal: no jump. A 0.3 mm step within 2 us, or spread
+    over two such rows: found, where it is."""
+    from thelen.io.jumps import JUMP_MIN_STEP, JUMP_RATIO, find_jumps
+
+    t = np.sort(np.concatenate([np.linspace(0.0, 1.0, 400), 0.5 + np.array([1e-6, 3e-6, 5e-6, 2.2e-5])]))
+    smooth = 0.3 + 0.02 * np.sin(2 * np.pi * t)  # turning points at 0.25 and 0.75 s
+    still = np.round(0.25 + 1e-9 * np.cos(50 * t), 8)
+    assert find_jumps(t, np.array([smooth, still]), ["a", "b"]) == []
+    k = int(np.searchsorted(t, 0.5 + 1e-6))
+    jumping = smooth.copy()
+    jumping[k + 1:] += 3e-4
+    spread = smooth.copy()
+    spread[k + 1:] += 1.5e-4
+    spread[k + 2:] += 1.5e-4
+    js = find_jumps(t, np.array([smooth, jumping, spread]), ["a", "jump", "spread"])
+    assert [j.muscle for j in js] == ["jump", "spread"]
+    assert js[0].row == k and js[0].t0 == t[k] and js[0].t1 == t[k + 1] and abs(js[0].step - 3e-4) < 1e-6
+    assert js[0].ratio > 100 * JUMP_RATIO and js[1].row in (k, k + 1)
+    tiny = smooth.copy()
+    tiny[k + 1:] += 0.5 * JUMP_MIN_STEP  # below the smallest step that counts
+    assert find_jumps(t, tiny, ["tiny"]) == []
+    assert find_jumps(t[:2], smooth[:2], ["two rows"]) == []
+
+
+def test_load_trial_notes_a_jump_when_no_speeds_are_given():
+    """gait2354's med_gas_l jumps by 0.45 mm in 1.5 us (a wrapping surface engaging): with no mtu_speed the
+    spline spreads it, silently before; now trial.assumed says so, and not when the speeds are given."""
+    from thelen.io import load_trial
+
+    tr = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS)
+    notes = [a for a in tr.assumed if a.startswith("note: ")]
+    assert len(notes) == 1
+    assert (f"note: mtu_length: the lengths of {OS3_LENGTHS.name} jump between two rows for 1 muscle: med_gas_l by "
+            "+0.455 mm between t = 1.041925981 and 1.041927521 s") in notes[0]
+    assert "give the lengthening speeds (mtu_speed," in notes[0]
+    with_speeds = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, mtu_speed=OS3_SPEEDS)
+    assert not [a for a in with_speeds.assumed if a.startswith("note: ")]
+    assert not [a for a in load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, muscles=["soleus_r"]).assumed
+                if a.startswith("note: ")]
+    # the smooth os4x and os2x trials: no note
+    assert not [a for a in load_trial(MODEL, CONTROLS, LENGTHS).assumed if a.startswith("note: ")]
+    os2 = DATA / "leg6dof9musc_os2x"
+    assert not [a for a in load_trial(os2 / "leg6dof9musc_adjustedMass.osim", os2 / "leg6dof9musc_added_mass_controls.xml",
+                                      os2 / "leg6dof9musc_added_mass_CMC_MuscleTendonLength_opensim46.sto").assumed
+                if a.startswith("note: ")]
+
+
+def test_cli_simulate_prints_the_jump_note_on_stderr(tmp_path):
+    out = tmp_path / "out.sto"
+    args = ("simulate", OS3_MODEL, "--muscle", "med_gas_l", "--excitation", OS3_CONTROLS, "--mtu-length", OS3_LENGTHS,
+            "--t0", "1.0", "--t1", "1.01", "-o", out)
+    res = run(*args)
+    assert res.exit_code == 0, res.output
+    notes = [ln for ln in res.stderr.splitlines() if ln.startswith("thelen: note: mtu_length:")]
+    assert len(notes) == 1 and "med_gas_l by +0.455 mm" in notes[0] and "(--mtu-speed, e.g." in notes[0]
+    assert "note: mtu_length: the lengths of" in res.stdout  # and in the summary's assumed list
+    res = run(*args, "-q")
+    assert res.exit_code == 0 and "jump" not in res.stderr
+    res = run(*args, "--mtu-speed", OS3_SPEEDS)
+    assert res.exit_code == 0 and "jump" not in res.output

@@ -478,6 +478,8 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     if "interpolated" in trial.initial_state and not quiet:
         click.echo(f"thelen: note: t0 = {trial.t0:g} s is not a row of {initial_state}; initial state "
                    f"{trial.initial_state.split(', ', 1)[1]}", err=True)
+    for note in (a for a in trial.assumed if a.startswith("note: ") and not quiet):  # what deserves a look (a jump)
+        click.echo(f"thelen: {note}", err=True)
 
     # on a terminal, many muscles run in up to 8 equal batches of whole lanes so that the bar moves (each muscle's
     # numbers do not depend on its batch; the batches cost up to ~20% of the wall time, so only when the bar is shown)

@@ -5,7 +5,9 @@ and the isometric fiber). What each form means and what is assumed: ``thelen.io.
 
 Each reader takes load_trial's ``_Context`` (the model, the muscles, the argument names), adds what it
 assumed to ``c.assumed`` and what the input was to ``c.sources``, and raises the typed errors that name
-the input and the muscle.
+the input and the muscle. A sentence of ``c.assumed`` that begins with ``"note: "`` deserves the user's
+look (a lengths table that jumps between rows with no speeds given, ``thelen.io.jumps``): ``thelen
+simulate`` also prints it on stderr.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from ..errors import FileFormatError, UnknownMuscleError
 from ..signal import Signal
 from .align import (TIME_TOL, _is_frame, _is_path, _listing, _mismatch, _unused, _where, by_name, mtu_length_table,
                     mtu_speed_rows, muscle_columns, name_index, read_table)
+from .jumps import find_jumps, jump_note
 from .sto import StoTable
 
 if TYPE_CHECKING:
@@ -271,6 +274,9 @@ def _lengths(c: _Context, mtu_length: Any, mtu_speed: Any):
         what = Path(_where(mtu_table)).name if mtu_table.path is not None else _where(mtu_table)
         if mtu_speed is None:
             assumed.append(f"mtu_length: a natural cubic spline through the rows of {what} (its derivative is the mtu_speed).")
+            jumps = find_jumps(mtu_table.time, mtu_cols, names)
+            if jumps:
+                assumed.append(jump_note(what, jumps, arg["mtu_speed"]))
 
             def mtu_of(idx, times=mtu_table.time):
                 try:
