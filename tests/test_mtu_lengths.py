@@ -204,3 +204,209 @@ def test_cli_errors_and_no_partial_output(opensim, tmp_path):
     one_line_error(run("mtu-lengths", MODEL, MOT, "-o", out, "--speed-output", out), "refusing to overwrite")
     assert not out.exists()
     assert "Examples" in run("mtu-lengths", "--help").output and "mtu-lengths" in run("--help").output
+
+
+# -- a lying inDegrees header -----------------------------------------------------------------------------------
+def _lying_copy(tmp_path):
+    """CMC's coordinates in degrees under a header that says inDegrees=no, as some OpenSim versions wrote them."""
+    text = MOT.read_text()
+    assert "inDegrees=yes" in text
+    lying = tmp_path / "lying_Kinematics_q.sto"
+    lying.write_text(text.replace("inDegrees=yes", "inDegrees=no"))
+    return lying
+
+
+def test_a_lying_indegrees_header_is_refused_naming_the_file_column_and_fix(opensim, tmp_path):
+    """Before: read as radians, lengthening speeds of 15 m/s, exit 0. Now a FileFormatError."""
+    from thelen.io import mtu_lengths
+
+    lying = _lying_copy(tmp_path)
+    with pytest.raises(FileFormatError) as ei:
+        mtu_lengths(MODEL, lying)
+    msg = str(ei.value)
+    assert str(lying) in msg and "the header says inDegrees=no" in msg and "column 'knee_angle_r'" in msg
+    assert "cannot be radians" in msg and "--in-degrees yes" in msg and "in_degrees=True" in msg
+    # the CLI: one line, nothing written
+    out = tmp_path / "lengths.sto"
+    one_line_error(run("mtu-lengths", MODEL, lying, "-o", out), str(lying), "knee_angle_r", "--in-degrees yes")
+    assert not out.exists()
+
+
+def test_in_degrees_overrides_the_header(opensim, reference, tmp_path):
+    from thelen.io import mtu_lengths
+
+    lying = _lying_copy(tmp_path)
+    r = mtu_lengths(MODEL, lying, in_degrees=True)
+    assert np.array_equal(r.mtu_length, mtu_lengths(MODEL, MOT).mtu_length)
+    assert any("in_degrees=True overrides its header (inDegrees=no)" in n for n in r.notes)
+    # radians anyway, unchecked (a crank may turn past 2 pi): what the user asked, said in the notes
+    rad = mtu_lengths(MODEL, lying, ["soleus_r"], in_degrees=False)
+    assert any("in_degrees=False: rotational values read as radians, as its header says" in n for n in rad.notes)
+    assert np.abs(rad.mtu_length[0] - r.mtu_length[MUSCLES.index("soleus_r")]).max() > 1e-3
+    with pytest.raises(TypeError, match="in_degrees must be True, False or None"):
+        mtu_lengths(MODEL, MOT, in_degrees="yes")
+    res = run("mtu-lengths", MODEL, lying, "-o", tmp_path / "l.sto", "--in-degrees", "yes")
+    assert res.exit_code == 0, res.output
+    assert "overrides its header" in res.stdout
+    assert np.array_equal(read_sto(tmp_path / "l.sto").column("soleus_r"), r.mtu_length[MUSCLES.index("soleus_r")])
+
+
+def test_values_far_outside_a_coordinates_range_cannot_be_radians(opensim, tmp_path):
+    """Small angles in degrees (within 2 pi) are caught by the model's ranges: knee_angle_r's range is
+    [-2.094, 0.1745] rad, and 3 'rad' is more than 1 rad beyond it."""
+    from thelen.io import mtu_lengths
+
+    mot = read_sto(MOT)
+    data = mot.data.copy()
+    for name in ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r"):
+        data[:, mot.labels.index(name)] = np.radians(data[:, mot.labels.index(name)])
+    data[:, mot.labels.index("knee_angle_r")] = 3.0
+    table = StoTable(mot.time, data, mot.labels, metadata={"inDegrees": "no"}, in_degrees=False, name="q")
+    with pytest.raises(FileFormatError, match=r"the motion table 'q': the header says inDegrees=no .* knee_angle_r .*reaches 3, "
+                                              r"more than 1 rad outside its range in the model, \[-2.094, 0.1745\] rad"):
+        mtu_lengths(MODEL, table)
+
+
+# -- --speeds: the coordinates' speeds from a file, as CMC's ---------------------------------------------------------
+ROTATIONAL = ("pelvis_tilt", "hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+
+
+def _kinematics_u(tmp_path, in_degrees=True, header=True):
+    """CMC's *_Kinematics_u.sto of the trial: a column per coordinate (degrees/s), from the states' speeds
+    (8 decimals, as CMC writes)."""
+    from thelen.io import write_sto
+
+    st = read_sto(STATES)
+    cols = {}
+    for label in st.labels:
+        if label.endswith("/speed"):
+            name = label.split("/")[-2]
+            v = st.column(label)
+            cols[name] = np.round(np.degrees(v), 8) if name in ROTATIONAL else v
+    path = tmp_path / "leg6dof9musc_CMC_Kinematics_u.sto"
+    write_sto(path, StoTable.from_columns(st.time, cols, name="Speeds"), name="Speeds", in_degrees=in_degrees if header else False)
+    return path
+
+
+def test_speeds_from_a_kinematics_u_file_are_opensims(opensim, reference, tmp_path):
+    """With CMC's speeds the lengthening speeds are OpenSim's MuscleAnalysis's to the files' digits
+    (measured 3.5e-10 m/s), where the spline of the coordinates was 1.1e-3 m/s off."""
+    from thelen.io import mtu_lengths
+
+    t, lengths, speeds = reference
+    u = _kinematics_u(tmp_path)
+    r = mtu_lengths(MODEL, MOT, speeds=u)
+    assert r.speed_source == f"the coordinates' speeds in {u} (at the motion's rows)"
+    assert "speeds: inDegrees=yes: rotational values converted from degrees to radians" in r.notes
+    assert np.abs(r.mtu_speed - speeds).max() < 1e-9
+    assert np.array_equal(r.mtu_length, mtu_lengths(MODEL, MOT).mtu_length)
+    # a states file's '.../speed' columns work the same (and its rows beyond the motion's are ignored)
+    s = mtu_lengths(MODEL, StoTable(t[:100], read_sto(MOT).data[:100], read_sto(MOT).labels, in_degrees=True), speeds=STATES)
+    assert np.abs(s.mtu_speed - speeds[:, :100]).max() < 1e-9
+    # the CLI
+    out, spd = tmp_path / "l.sto", tmp_path / "s.sto"
+    res = run("mtu-lengths", MODEL, MOT, "--speeds", u, "-o", out, "--speed-output", spd)
+    assert res.exit_code == 0, res.output
+    assert f"speeds: the coordinates' speeds in {u}" in res.stdout
+    assert np.array_equal(read_sto(spd).column("soleus_r"), r.mtu_speed[MUSCLES.index("soleus_r")])
+
+
+def test_speeds_file_errors(opensim, tmp_path):
+    from thelen.io import mtu_lengths
+
+    u = _kinematics_u(tmp_path)
+    with pytest.raises(ValueError, match="speeds= gives the coordinates' speeds; speed_method='spline'"):
+        mtu_lengths(MODEL, MOT, speed_method="spline", speeds=u)
+    # degrees per second under inDegrees=no: 57 times the coordinate's rate of change
+    wrong = _kinematics_u(tmp_path, in_degrees=False)
+    with pytest.raises(FileFormatError, match=r"column 'pelvis_tilt': the speeds of rotational coordinate pelvis_tilt, read as "
+                                              r"radians, are 57.3 times its rate of change .* degrees per second"):
+        mtu_lengths(MODEL, MOT, speeds=wrong)
+    # a missing coordinate, a time not in the file, a non-finite speed
+    st = read_sto(u)
+    keep = [j for j, x in enumerate(st.labels) if x != "ankle_angle_r"]
+    with pytest.raises(FileFormatError, match=r"the speeds table 'u': no speed column for coordinate ankle_angle_r \(tried"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time, st.data[:, keep], [st.labels[j] for j in keep], in_degrees=True, name="u"))
+    with pytest.raises(FileFormatError, match=r"no row at t = 0.83 s \(row 1 of the motion"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time[1:], st.data[1:], st.labels, in_degrees=True, name="u"))
+    data = st.data.copy()
+    data[3, st.labels.index("knee_angle_r")] = np.inf
+    with pytest.raises(FileFormatError, match=r"column 'knee_angle_r', row 4 .*inf is not a finite speed"):
+        mtu_lengths(MODEL, MOT, speeds=StoTable(st.time, data, st.labels, in_degrees=True, name="u"))
+    out = tmp_path / "l.sto"
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", u, "--speed-method", "central", "-o", out), "leave out --speed-method")
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", tmp_path / "none.sto", "-o", out), "no such file (the speeds)")
+    one_line_error(run("mtu-lengths", MODEL, MOT, "--speeds", u, "-o", u), "refusing to overwrite")
+    assert not out.exists()
+
+
+# -- a lengths table that jumps between rows, with no speeds ----------------------------------------------------
+OS3 = DATA / "gait2354_os3x"
+OS3_MODEL = OS3 / "subject01_simbody_adjusted.osim"
+OS3_CONTROLS = OS3 / "subject01_walk1_controls.xml"
+OS3_LENGTHS = OS3 / "subject01_walk1_CMC_MuscleTendonLength_opensim46.sto"
+OS3_SPEEDS = OS3 / "subject01_walk1_CMC_MuscleTendonLengtheningSpeed_opensim46.sto"
+
+
+def test_find_jumps_on_smooth_and_jumping_columns():
+    """Unevenly spaced rows (a cluster microseconds apart, as CMC writes near an event), a turning point,
+    a column that stands still but for its 8th decimal: no jump. A 0.3 mm step within 2 us, or spread
+    over two such rows: found, where it is."""
+    from thelen.io.jumps import JUMP_MIN_STEP, JUMP_RATIO, find_jumps
+
+    t = np.sort(np.concatenate([np.linspace(0.0, 1.0, 400), 0.5 + np.array([1e-6, 3e-6, 5e-6, 2.2e-5])]))
+    smooth = 0.3 + 0.02 * np.sin(2 * np.pi * t)  # turning points at 0.25 and 0.75 s
+    still = np.round(0.25 + 1e-9 * np.cos(50 * t), 8)
+    assert find_jumps(t, np.array([smooth, still]), ["a", "b"]) == []
+    k = int(np.searchsorted(t, 0.5 + 1e-6))
+    jumping = smooth.copy()
+    jumping[k + 1:] += 3e-4
+    spread = smooth.copy()
+    spread[k + 1:] += 1.5e-4
+    spread[k + 2:] += 1.5e-4
+    js = find_jumps(t, np.array([smooth, jumping, spread]), ["a", "jump", "spread"])
+    assert [j.muscle for j in js] == ["jump", "spread"]
+    assert js[0].row == k and js[0].t0 == t[k] and js[0].t1 == t[k + 1] and abs(js[0].step - 3e-4) < 1e-6
+    assert js[0].ratio > 100 * JUMP_RATIO and js[1].row in (k, k + 1)
+    tiny = smooth.copy()
+    tiny[k + 1:] += 0.5 * JUMP_MIN_STEP  # below the smallest step that counts
+    assert find_jumps(t, tiny, ["tiny"]) == []
+    assert find_jumps(t[:2], smooth[:2], ["two rows"]) == []
+
+
+def test_load_trial_notes_a_jump_when_no_speeds_are_given():
+    """gait2354's med_gas_l jumps by 0.45 mm in 1.5 us (a wrapping surface engaging): with no mtu_speed the
+    spline spreads it, silently before; now trial.assumed says so, and not when the speeds are given."""
+    from thelen.io import load_trial
+
+    tr = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS)
+    notes = [a for a in tr.assumed if a.startswith("note: ")]
+    assert len(notes) == 1
+    assert (f"note: mtu_length: the lengths of {OS3_LENGTHS.name} jump between two rows for 1 muscle: med_gas_l by "
+            "+0.455 mm between t = 1.041925981 and 1.041927521 s") in notes[0]
+    assert "give the lengthening speeds (mtu_speed," in notes[0]
+    with_speeds = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, mtu_speed=OS3_SPEEDS)
+    assert not [a for a in with_speeds.assumed if a.startswith("note: ")]
+    assert not [a for a in load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, muscles=["soleus_r"]).assumed
+                if a.startswith("note: ")]
+    # the smooth os4x and os2x trials: no note
+    assert not [a for a in load_trial(MODEL, CONTROLS, LENGTHS).assumed if a.startswith("note: ")]
+    os2 = DATA / "leg6dof9musc_os2x"
+    assert not [a for a in load_trial(os2 / "leg6dof9musc_adjustedMass.osim", os2 / "leg6dof9musc_added_mass_controls.xml",
+                                      os2 / "leg6dof9musc_added_mass_CMC_MuscleTendonLength_opensim46.sto").assumed
+                if a.startswith("note: ")]
+
+
+def test_cli_simulate_prints_the_jump_note_on_stderr(tmp_path):
+    out = tmp_path / "out.sto"
+    args = ("simulate", OS3_MODEL, "--muscle", "med_gas_l", "--excitation", OS3_CONTROLS, "--mtu-length", OS3_LENGTHS,
+            "--t0", "1.0", "--t1", "1.01", "-o", out)
+    res = run(*args)
+    assert res.exit_code == 0, res.output
+    notes = [ln for ln in res.stderr.splitlines() if ln.startswith("thelen: note: mtu_length:")]
+    assert len(notes) == 1 and "med_gas_l by +0.455 mm" in notes[0] and "(--mtu-speed, e.g." in notes[0]
+    assert "note: mtu_length: the lengths of" in res.stdout  # and in the summary's assumed list
+    res = run(*args, "-q")
+    assert res.exit_code == 0 and "jump" not in res.stderr
+    res = run(*args, "--mtu-speed", OS3_SPEEDS)
+    assert res.exit_code == 0 and "jump" not in res.output

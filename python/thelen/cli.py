@@ -478,6 +478,8 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     if "interpolated" in trial.initial_state and not quiet:
         click.echo(f"thelen: note: t0 = {trial.t0:g} s is not a row of {initial_state}; initial state "
                    f"{trial.initial_state.split(', ', 1)[1]}", err=True)
+    for note in (a for a in trial.assumed if a.startswith("note: ") and not quiet):  # what deserves a look (a jump)
+        click.echo(f"thelen: {note}", err=True)
 
     # on a terminal, many muscles run in up to 8 equal batches of whole lanes so that the bar moves (each muscle's
     # numbers do not depend on its batch; the batches cost up to ~20% of the wall time, so only when the bar is shown)
@@ -538,6 +540,7 @@ both files cover (--at result: the result's). Where the other file has no
 row at such a time (within 1e-8 s) it is interpolated linearly between its
 neighbouring rows; the first line of the output says how many times that was.
 NaN values (a simulation that failed part-way) are left out and counted.
+--t0/--t1: only the times in that window (e.g. past a start-up transient).
 
 \b
 Output: a table (muscle, quantity, max |diff| and when, RMS diff, the
@@ -549,6 +552,7 @@ Examples:
   thelen compare out.sto leg6dof9musc_CMC_states.sto
   thelen compare out.sto leg6dof9musc_CMC_states.sto --muscle soleus_r,tib_ant_r --plot cmp.png
   thelen compare out.sto leg6dof9musc_CMC_Actuation_force.sto --quantity tendon_force
+  thelen compare out.sto leg6dof9musc_CMC_states.sto --t0 0.9
 """
 
 
@@ -563,9 +567,11 @@ Examples:
               help="Whose times the differences are taken at.")
 @click.option("--bare-quantity", "bare_quantity", metavar="NAME",
               help="The quantity of bare muscle columns ('NAME'), instead of the one the file name implies.")
+@click.option("--t0", "t0", type=FINITE, default=None, metavar="SECONDS", help="Compare from this time on (default: the start of the common span).")
+@click.option("--t1", "t1", type=FINITE, default=None, metavar="SECONDS", help="Compare up to this time (default: the end of the common span).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw both traces per muscle (.png, .pdf or .svg).")
 def compare_command(result: str, reference: str, muscles: Sequence[str], quantities: Sequence[str], at: str,
-                    bare_quantity: str | None, plot_path: str | None) -> None:
+                    bare_quantity: str | None, t0: float | None, t1: float | None, plot_path: str | None) -> None:
     from .compare import compare
 
     res = check_input(result, "the result")
@@ -574,7 +580,7 @@ def compare_command(result: str, reference: str, muscles: Sequence[str], quantit
     _refuse({"--plot": plot_path}, {"RESULT": result, "REFERENCE": reference})
     plot = _plot_module() if png is not None else None
     c = compare(res, ref, muscles=list(muscles) or None, quantities=list(quantities) or None, at=at,
-                bare_quantity=bare_quantity)
+                bare_quantity=bare_quantity, t0=t0, t1=t1)
     with PendingFiles() as files:
         if plot is not None and png is not None:
             files.figure(lambda p, fmt: plot.plot_comparison(c, p, format=fmt, title=f"{res.name} vs {ref.name}"), png)
@@ -600,85 +606,11 @@ def _reference_traces(paths: Sequence[str], names: Sequence[str]) -> list:
     return refs
 
 
-# -- mtu-lengths ----------------------------------------------------------------------------------------
-MTU_LENGTHS_HELP = """\
-Muscle-tendon lengths (and lengthening speeds) of MODEL's muscles along
-MOTION's joint kinematics, computed by OpenSim 4.6 itself.
-
-\b
-MOTION: an inverse-kinematics .mot (a column per coordinate, by name) or a
-states .sto ('/jointset/JOINT/COORD/value', 2.x 'COORD'). inDegrees=yes in
-its header: rotational coordinates in degrees (converted, as OpenSim does).
-Every coordinate of the model must be in it (a locked one may be left out).
-At each row OpenSim sets the coordinates and speeds, and reports each
-muscle's path length and lengthening speed: via points, moving points and
-wrapping surfaces as OpenSim computes them (the same numbers as OpenSim's
-MuscleAnalysis). Needs the opensim package: pip install 'thelen[opensim]'.
-
-\b
-Speeds (--speed-method): 'motion' from the file's speed columns
-('.../speed', 'COORD_u'); 'spline' the derivative of a natural cubic spline
-through each coordinate; 'central' second-order finite differences.
-'auto' (default): 'motion' when the file has every speed, else 'spline'.
-No smoothing: filter noisy kinematics first.
-
-\b
-Output: OUT.sto with a column per muscle (m), as MuscleAnalysis's
-*_Length.sto; --speed-output SPEEDS.sto the lengthening speeds (m/s). Both
-go straight into 'thelen simulate --mtu-length OUT.sto --mtu-speed SPEEDS.sto'.
-
-\b
-Examples:
-  thelen mtu-lengths leg.osim leg_ik.mot -o lengths.sto --speed-output speeds.sto
-  thelen mtu-lengths leg.osim leg_CMC_states.sto --muscle soleus_r,tib_ant_r -o lengths.sto
-"""
-
-
-@main.command("mtu-lengths", help=MTU_LENGTHS_HELP,
-              short_help="Muscle-tendon lengths and speeds from joint kinematics (.mot), by OpenSim's path geometry.")
-@click.argument("model", metavar="MODEL.osim")
-@click.argument("motion", metavar="MOTION.mot")
-@click.option("--muscle", "muscles", multiple=True, metavar="NAME", help="Only these muscles (repeat, or comma-separate; default: all muscles of MODEL).")
-@click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The muscle-tendon lengths (m).")
-@click.option("--speed-output", "speed_output", metavar="SPEEDS.sto", help="Also write the lengthening speeds (m/s).")
-@click.option("--speed-method", "speed_method", type=click.Choice(["auto", "motion", "spline", "central"]), default="auto",
-              show_default=True, help="How the coordinates' speeds are obtained (see above).")
-@click.option("-q", "--quiet", is_flag=True, help="No summary.")
-def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output: str, speed_output: str | None,
-                        speed_method: str, quiet: bool) -> None:
-    from .io.mtu import mtu_lengths
-
-    mpath = check_input(model, "the model")
-    mot = check_input(motion, "the motion")
-    out = check_output(output, (".sto", ".mot"), "lengths table")
-    assert out is not None  # -o is required
-    spd = check_output(speed_output, (".sto", ".mot"), "speeds table")
-    _refuse({"-o": output, "--speed-output": speed_output}, {"MODEL": model, "MOTION": motion})
-    names = _names(muscles)
-    dup = next((x for x in names if names.count(x) > 1), None)
-    if dup is not None:
-        raise _fail(f"--muscle {dup!r} is given twice")
-    try:
-        r = mtu_lengths(mpath, mot, names or None, speed_method=speed_method)
-    except ImportError as exc:
-        raise _fail(str(exc)) from None
-    written = r.write(out, spd)
-    if quiet:
-        return
-    click.echo(f"{len(r.names)} muscle(s) of {mpath.name} along {mot.name}: {r.t.size} rows, t = [{r.t[0]:g}, {r.t[-1]:g}] s "
-               f"(OpenSim {r.opensim_version})")
-    click.echo(f"speeds: {r.speed_source}")
-    for note in r.notes:
-        click.echo(f"note: {note}")
-    rows = [[n, f"{r.mtu_length[i].min():.6f} .. {r.mtu_length[i].max():.6f}", f"{np.abs(r.mtu_speed[i]).max():.4g}"]
-            for i, n in enumerate(r.names)]
-    click.echo(text.table(["muscle", "mtu_length (m)", "max |mtu_speed| (m/s)"], rows, "lrr"))
-    click.echo("wrote " + " and ".join(str(p) for p in written))
-
-
-# -- sweep and fit: their commands in thelen.sweep_cli and thelen.fit_cli ----------------------------------------
+# -- sweep, fit and mtu-lengths: their commands in thelen.sweep_cli, thelen.fit_cli and thelen.mtu_cli ----------------
 from .fit_cli import fit_command  # noqa: E402
+from .mtu_cli import mtu_lengths_command  # noqa: E402
 from .sweep_cli import sweep_command  # noqa: E402
 
+main.add_command(mtu_lengths_command, "mtu-lengths")
 main.add_command(sweep_command, "sweep")
 main.add_command(fit_command, "fit")
