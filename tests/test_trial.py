@@ -55,7 +55,8 @@ def test_the_trial_says_what_it_assumed(trial):
     everything = load_trial(ARM, 0.2, 0.3)
     text = " ".join(everything.assumed)
     assert "muscles: all 6 Thelen 2003 muscles" in text and "every 1 ms" in text
-    assert "activation = excitation at t0, fiber length = isometric equilibrium" in text
+    assert "OpenSim's initialisation at t0 (start opensim): opensim2: activation = excitation at t0" in text
+    assert everything.start == "opensim" and everything.notes == []
     assert everything.t[0] == 0 and everything.t[-1] == 1 and everything.t.size == 1001
 
 

@@ -17,7 +17,12 @@ import numpy as np
 
 from .errors import ThelenError
 
-__all__ = ["CliError", "Group", "Finite", "Threads", "fail", "one_line", "as_number"]
+__all__ = ["CliError", "Group", "Finite", "Threads", "fail", "one_line", "as_number", "FORMULATION_CHOICES",
+           "FORMULATION_METAVAR"]
+
+#: The values of every command's ``--formulation`` (docs/trials.md says which file gets which by default).
+FORMULATION_CHOICES = ("opensim2", "opensim3", "opensim3.0", "opensim4")
+FORMULATION_METAVAR = "|".join(FORMULATION_CHOICES)
 
 
 # -- errors: one line -------------------------------------------------------------------------

@@ -27,15 +27,15 @@ from . import _text as text
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
-from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail
+from ._click import FORMULATION_CHOICES, FORMULATION_METAVAR, Finite, Group, Threads, as_number as _as_number, fail as _fail
 from .io.sto import header_text
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
 
 #: The options of ``thelen simulate``, as its messages name them.
 CLI_ARGS = {"model": "MODEL", "muscles": "--muscle", "excitation": "--excitation", "mtu_length": "--mtu-length",
-            "mtu_speed": "--mtu-speed", "initial_state": "--initial-state", "t0": "--t0", "t1": "--t1", "dt": "--dt",
-            "t": "--dt", "outputs": "--outputs"}
+            "mtu_speed": "--mtu-speed", "initial_state": "--initial-state", "start": "--start", "t0": "--t0", "t1": "--t1",
+            "dt": "--dt", "t": "--dt", "outputs": "--outputs", "formulation": "--formulation"}
 #: Above this size (bytes) an output table gets a warning before it is written.
 LARGE_OUTPUT = 100e6
 
@@ -43,14 +43,16 @@ LARGE_OUTPUT = 100e6
 FINITE = Finite()
 FORMULATION_HELP = (
     "Read every muscle of MODEL as this formulation: opensim2 (OpenSim 2.x Thelen2003Muscle, "
-    "4.x Thelen2003Muscle_Deprecated) or opensim4 (OpenSim 3.x/4.x Thelen2003Muscle). Default: by element "
-    "and file version (2.x files and _Deprecated elements: opensim2; 3.x/4.x Thelen2003Muscle: opensim4)."
+    "4.x Thelen2003Muscle_Deprecated), opensim3 (OpenSim 3.1-3.3 Thelen2003Muscle), opensim3.0 (OpenSim 3.0's) "
+    "or opensim4 (OpenSim 4.x Thelen2003Muscle). Default: by element and file version (2.x files, Version <= "
+    "20302, and _Deprecated elements: opensim2; a Thelen2003Muscle in a 3.x file, Version 20303-30512: opensim3, "
+    "since 30000 cannot tell 3.0 from 3.1-3.3; from 30513 on: opensim4)."
 )
 
 
 def _formulation_option(fn: Callable) -> Callable:
-    return click.option("--formulation", type=click.Choice(["opensim2", "opensim4"]), default=None,
-                        metavar="opensim2|opensim4", help=FORMULATION_HELP)(fn)
+    return click.option("--formulation", type=click.Choice(FORMULATION_CHOICES), default=None,
+                        metavar=FORMULATION_METAVAR, help=FORMULATION_HELP)(fn)
 
 
 def _value_or_path(spec: str | None) -> Any:
@@ -109,8 +111,9 @@ def _mb(nbytes: float) -> str:
 MAIN_HELP = """\
 thelen: the Thelen 2003 muscle model as OpenSim computes it, exact and fast.
 
-Two formulations: opensim2 (OpenSim 2.x Thelen2003Muscle, 4.x
-Thelen2003Muscle_Deprecated) and opensim4 (OpenSim 3.x/4.x Thelen2003Muscle).
+Four formulations: opensim2 (OpenSim 2.x Thelen2003Muscle, 4.x
+Thelen2003Muscle_Deprecated), opensim3 (OpenSim 3.1-3.3 Thelen2003Muscle),
+opensim3.0 (OpenSim 3.0's) and opensim4 (OpenSim 4.x Thelen2003Muscle).
 Each muscle of a model file gets the one its element and the file's version
 say (thelen info shows which and why); --formulation overrides.
 Simulates muscle-tendon units driven by excitations and muscle-tendon
@@ -218,8 +221,9 @@ def info(model: str, muscles: Sequence[str], formulation: str | None) -> None:
     \b
     Prints the OpenSim version that wrote the file; which formulation each
     muscle is read as and why (opensim2: OpenSim 2.x Thelen2003Muscle =
-    4.x Thelen2003Muscle_Deprecated; opensim4: OpenSim 3.x/4.x
-    Thelen2003Muscle; --formulation overrides); a table of the muscles (F0
+    4.x Thelen2003Muscle_Deprecated; opensim3: OpenSim 3.1-3.3
+    Thelen2003Muscle, for a 3.x file; opensim3.0: OpenSim 3.0's; opensim4:
+    OpenSim 4.x Thelen2003Muscle; --formulation overrides); a table of the muscles (F0
     max isometric force, l0 optimal fiber length, lTs tendon slack length,
     alpha0 pennation at optimal length, and any other parameter that differs
     between muscles of a formulation); the parameters shared by the muscles
@@ -381,15 +385,31 @@ all muscles run as one parallel batch):
   --initial-state  a states .sto ('NAME.activation' and 'NAME.fiber_length', or
                  4.x '/forceset/NAME/activation', '/forceset/NAME/fiber_length'):
                  the row at t0, or, when t0 falls between two rows, their linear
-                 interpolation (a note says so). Without it: activation = the
-                 excitation at t0, fiber length = the isometric equilibrium.
+                 interpolation (a note says so).
+
+\b
+The state at t0 (--start; docs/trials.md):
+  opensim      OpenSim's own initialisation at t0, the default without
+               --initial-state: activation = the excitation at t0 (opensim3
+               and opensim3.0: clamped to [minimum_activation, 1], as OpenSim
+               3.x writes it back), fiber length = OpenSim's
+               computeInitialFiberEquilibrium of the muscle's formulation at
+               the muscle-tendon length and speed at t0 (opensim2: the
+               isometric fiber length, as OpenSim 2.x's computeIsometricForce).
+  equilibrium  activation = the excitation at t0, fiber length = thelen's
+               exact isometric equilibrium (the fiber velocity zero).
+  states       the --initial-state file, the default with one (and needs one).
+--initial-state with --start opensim or equilibrium is refused (one start).
 
 \b
 Formulation: each muscle's, from the model file (opensim2 for 2.x files and
-Thelen2003Muscle_Deprecated, opensim4 for a 3.x/4.x Thelen2003Muscle), or
---formulation for all; the summary and the output's metadata say which and
-why. Muscles of both formulations run as two batches, each with its own
-quantities in the output.
+Thelen2003Muscle_Deprecated; a Thelen2003Muscle: opensim3 in a 3.x file,
+Version 20303-30512, opensim4 from 30513 on), or --formulation for all; the
+summary and the output's metadata say which and why. A note on stderr (and
+in the summary) says when the controls or states file was written by
+another OpenSim than the formulation's, naming the --formulation that would
+follow it. Muscles of several formulations run as one batch each, each with
+its own quantities in the output.
 
 \b
 Times: t0 and t1 default to the span that all the input files cover (with
@@ -439,6 +459,9 @@ Examples:
 @click.option("--mtu-length", "mtu_length", required=True, metavar="FILE.sto|VALUE", help="Muscle-tendon lengths, m (see above).")
 @click.option("--mtu-speed", "mtu_speed", metavar="FILE.sto", help="Muscle-tendon lengthening speeds, m/s, at the rows of the --mtu-length table (see above).")
 @click.option("--initial-state", "initial_state", metavar="STATES.sto", help="Initial activation and fiber length at t0 (see above).")
+@click.option("--start", "start", type=click.Choice(["opensim", "equilibrium", "states"]), default=None,
+              metavar="opensim|equilibrium|states",
+              help="The state at t0 (see above). Default: states with --initial-state, else opensim.")
 @click.option("--t0", type=FINITE, help="Start time, s.")
 @click.option("--t1", type=FINITE, help="End time, s.")
 @click.option("--dt", type=FINITE, help="Uniform output interval, s (default: the --mtu-length table's times).")
@@ -452,8 +475,8 @@ Examples:
                    "'thelen compare' gives the differences.")
 @click.option("-q", "--quiet", is_flag=True, help="No summary and no progress bar.")
 @_formulation_option
-def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t0, t1, dt, rtol, threads, outputs, output,
-             plot_path, references, quiet, formulation):
+def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, start, t0, t1, dt, rtol, threads, outputs,
+             output, plot_path, references, quiet, formulation):
     from .io.results import FORMATS, estimate_size, require_format, result_columns, write_result
     from .io.trial import load_trial
 
@@ -471,10 +494,12 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     refs = _reference_traces(references, _names(muscles) or m.names) if references else None
     chosen = None if outputs is None else [q.strip() for q in outputs.split(",") if q.strip()]
     wanted = None if chosen is None else list(dict.fromkeys(chosen + (["excitation", "tendon_force"] if png else [])))
-    trial = load_trial(m, _value_or_path(excitation), _value_or_path(mtu_length), initial_state,
+    trial = load_trial(m, _value_or_path(excitation), _value_or_path(mtu_length), initial_state, start=start,
                        mtu_speed=_value_or_path(mtu_speed), muscles=_names(muscles) or None, t0=t0, t1=t1, dt=dt,
                        outputs=wanted, argument_names=CLI_ARGS)
     names, n, t = trial.names, len(trial.names), trial.t
+    for note in trial.notes:  # the files' versions against the formulation, OpenSim's warnings at t0: even with -q
+        click.echo(f"thelen: note: {note}", err=True)
     if "interpolated" in trial.initial_state and not quiet:
         click.echo(f"thelen: note: t0 = {trial.t0:g} s is not a row of {initial_state}; initial state "
                    f"{trial.initial_state.split(', ', 1)[1]}", err=True)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import click
 import numpy as np
 
-from ._click import Finite, fail
+from ._click import FORMULATION_CHOICES, FORMULATION_METAVAR, Finite, fail
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._text import table
 
@@ -45,7 +45,7 @@ Example:
 @click.option("-o", "--output", "output", required=True, metavar="FITTED.osim", help="The model with the fitted values.")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw measured against fitted (.png, .pdf or .svg).")
 @click.option("-q", "--quiet", is_flag=True, help="No summary.")
-@click.option("--formulation", type=click.Choice(["opensim2", "opensim4"]), default=None, metavar="opensim2|opensim4",
+@click.option("--formulation", type=click.Choice(FORMULATION_CHOICES), default=None, metavar=FORMULATION_METAVAR,
               help="Read the muscle as this formulation (default: by element and file version, as thelen simulate).")
 def fit_command(model, muscle, excitation, mtu_length, measured, free, rtol, output, plot_path, quiet, formulation):
     from .cli import _plot_module, _read_model, _value_or_path

@@ -25,7 +25,7 @@ from typing import Sequence
 import click
 import numpy as np
 
-from ._click import Finite
+from ._click import FORMULATION_CHOICES, FORMULATION_METAVAR, Finite
 from .sampling import SAMPLERS, parse_spread
 from .signal import Signal
 
@@ -280,7 +280,7 @@ Example:
 @click.option("--summary", metavar="SWEEP.zarr", help="Summarize this finished sweep instead.")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="With --summary: draw each summary against each parameter.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress and no summary line.")
-@click.option("--formulation", type=click.Choice(["opensim2", "opensim4"]), default=None, metavar="opensim2|opensim4",
+@click.option("--formulation", type=click.Choice(FORMULATION_CHOICES), default=None, metavar=FORMULATION_METAVAR,
               help="Read the muscle as this formulation (default: by element and file version, as thelen simulate).")
 def sweep_command(model, muscle, vary, samples, sampler, rng, excitation, mtu_length, t0, t1, dt, rtol, chunk, scheduler, output,
           summary, plot_path, quiet, formulation):

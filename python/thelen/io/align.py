@@ -20,8 +20,13 @@ __all__ = ["TIME_TOL", "ARGUMENTS", "read_table", "muscle_columns", "by_name", "
 #: instant appears as 0.83 in one file and 0.83000000000000007 in another.
 TIME_TOL = 1e-8
 #: How the arguments are named in messages (the command line names its options instead).
-ARGUMENTS = {k: k for k in ("model", "muscles", "excitation", "mtu_length", "mtu_speed", "initial_state", "t0", "t1", "dt", "t",
-                            "outputs")}
+ARGUMENTS = {k: k for k in ("model", "muscles", "excitation", "mtu_length", "mtu_speed", "initial_state", "start", "t0", "t1",
+                            "dt", "t", "outputs", "formulation")}
+
+
+def _setting(arg: Mapping[str, str], key: str, value: str) -> str:
+    """An argument with its value as the user would write it: ``start='opensim'`` or ``--start opensim``."""
+    return f"{arg[key]} {value}" if arg[key].startswith("-") else f"{arg[key]}={value!r}"
 
 
 # -- tables: files, StoTables, DataFrames, DataArrays -------------------------------------------------

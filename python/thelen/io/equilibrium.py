@@ -161,11 +161,12 @@ def equilibrium_table(
         raise ValueError(f"{arg['method']} must be 'exact' or 'opensim', got {method!r}")
     groups = [(f, np.array(idx)) for f, idx in c.by_form.items()]
     if method == "opensim":
-        two = [names[i] for f, idx in groups if f != "opensim4" for i in idx]
+        two = [names[i] for f, idx in groups if f == "opensim2" for i in idx]
         if two:
-            raise ValueError(f"{_setting(arg, 'method', 'opensim')} reproduces OpenSim 4.6's Thelen2003Muscle initialisation "
-                             f"and needs opensim4 muscles; these are opensim2: {', '.join(two)} (read them as opensim4 with "
-                             f"{_setting(arg, 'formulation', 'opensim4')}, or leave them out with {arg['muscles']})")
+            raise ValueError(f"{_setting(arg, 'method', 'opensim')} reproduces OpenSim 3.x's and 4.x's Thelen2003Muscle "
+                             f"initialisation and needs opensim3, opensim3.0 or opensim4 muscles; these are opensim2: "
+                             f"{', '.join(two)} (read them as opensim4 with {_setting(arg, 'formulation', 'opensim4')}, or "
+                             f"leave them out with {arg['muscles']})")
     elif mtu_speed is not None:
         raise ValueError(f"{arg['mtu_speed']} is used by {_setting(arg, 'method', 'opensim')} only (the exact isometric "
                          "fiber length does not depend on it)")

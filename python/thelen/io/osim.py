@@ -5,16 +5,27 @@
 any depth under the model's ``<ForceSet>`` (matched by tag name, never by
 position), in file order, each as the parameters of its formulation
 (``docs/model.md`` is the ``"opensim2"`` model, ``docs/opensim4.md`` the
-``"opensim4"`` one):
+``"opensim4"`` one, ``docs/opensim3.md`` ``"opensim3"`` and ``"opensim3.0"``;
+``docs/trials.md`` says which file gets which), by the file's Version
+(:data:`VERSIONS`, :func:`native_formulation`):
 
 * ``Thelen2003Muscle`` in a 2.x file (Version <= 20302) and
   ``Thelen2003Muscle_Deprecated`` in any file: ``"opensim2"``, a
   :class:`~thelen.MuscleParams`;
-* ``Thelen2003Muscle`` in a 3.x or 4.x file (Version >= 20303):
-  ``"opensim4"``, a :class:`~thelen.MuscleParams4`;
-* every muscle as ``formulation`` when it is given (``"opensim2"`` or
-  ``"opensim4"``): a file's version does not prove which OpenSim made a
-  result set (e.g. 2.x results kept beside a model file upgraded later).
+* ``Thelen2003Muscle`` in a 3.x file (Version 20303 to 30512):
+  ``"opensim3"``, a :class:`~thelen.MuscleParams3`, the model of OpenSim
+  3.1-3.3 (every 3.x release writes 30000, and the OpenSim 4.0 development
+  builds that wrote 30500-30512 still clamped the excitation as 3.1 did).
+  Version 30000 cannot tell OpenSim 3.0 from 3.1-3.3, whose activation rules
+  differ: ``formulation="opensim3.0"`` follows 3.0;
+* ``Thelen2003Muscle`` in a later file (Version >= 30513, when OpenSim
+  stopped clamping the excitation; 4.x writes >= 40000): ``"opensim4"``, a
+  :class:`~thelen.MuscleParams4`;
+* every muscle as ``formulation`` when it is given (``"opensim2"``,
+  ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"``): a file's version does
+  not prove which OpenSim made a result set (e.g. 2.x results kept beside a
+  model file upgraded later; :func:`thelen.io.load_trial` notes where the
+  versions of a trial's files disagree).
 
 ``OsimModel.formulation[name]`` says which one each muscle got and why, e.g.
 ``("opensim4", "Thelen2003Muscle in a Version 40000 file (OpenSim 4.x)")``.
@@ -53,8 +64,10 @@ The readings:
   KshapePassive 4, damping 0.05, Af 0.3, Flen 1.8).
   ``max_contraction_velocity`` (a property of OpenSim's Muscle base class
   that the 2.x model does not use) is listed in ``unused``.
-* **3.x/4.x ``Thelen2003Muscle`` as "opensim4"** (the default for it).
-  Properties map one to one onto the MuscleParams4 fields
+* **3.x/4.x ``Thelen2003Muscle`` as "opensim3", "opensim3.0" or
+  "opensim4"** (the default for it: "opensim3" up to Version 30512, then
+  "opensim4"). The three have the same fields. Properties map one to one
+  onto the MuscleParams4 fields
   (``max_contraction_velocity``, ``minimum_activation``,
   ``fv_linear_extrap_threshold``, ``maximum_pennation_angle``, ...);
   ``Vmax``, ``Vmax0`` and ``damping``, which OpenSim 3.x/4.x ignores, are
@@ -69,9 +82,10 @@ The readings:
   acos(0.1) without making them properties. Not verified: the 3.0 betas
   (files at Version 20303) may have had other defaults (development
   sources of 2012 show FmaxTendonStrain 0.033 and Flen 1.8); 4.6's are
-  used for them too. 3.x also clamped the excitation to
+  used for them too. 3.1-3.3 also clamped the excitation to
   [minimum_activation, 1], which 4.x (and thelen's ``"opensim4"``) does
-  not; that matters only for excitations below the minimum activation.
+  not (``"opensim3"`` does; ``"opensim3.0"`` is 3.0's rescaled rule); that
+  matters only for excitations below the minimum activation.
 * **``formulation="opensim2"`` on a 3.x/4.x ``Thelen2003Muscle``** (an
   explicit request: for results made by 2.x with a file upgraded later).
   The element is mapped onto the 2.x model: ``vmax`` =
@@ -82,8 +96,8 @@ The readings:
   ``minimum_activation``, ``fv_linear_extrap_threshold``,
   ``maximum_pennation_angle``, ``Vmax``, ``Vmax0`` and ``damping``, when
   present, are listed in ``unused``.
-* **``formulation="opensim4"`` on a 2.x ``Thelen2003Muscle`` or a
-  ``Thelen2003Muscle_Deprecated``**. ``Vmax`` becomes
+* **``formulation="opensim4"`` (or ``"opensim3"``, ``"opensim3.0"``) on a
+  2.x ``Thelen2003Muscle`` or a ``Thelen2003Muscle_Deprecated``**. ``Vmax`` becomes
   ``max_contraction_velocity`` (else the element's own
   ``max_contraction_velocity``, else 10); ``Vmax0`` and ``damping`` (which
   opensim4 does not have) and an unused ``max_contraction_velocity`` are
@@ -123,7 +137,8 @@ from ..params import DEFAULTS, DEFAULTS_OPENSIM4, FORMULATIONS, BaseParams, _che
 from ._numbers import shown
 from ._xml import leaf_text, parse_document, parse_float, value_text
 
-__all__ = ["OsimModel", "read_osim", "opensim_era", "native_formulation", "THELEN_TAGS", "NEW_DEFAULTS"]
+__all__ = ["OsimModel", "read_osim", "opensim_era", "native_formulation", "version_row", "VERSIONS", "THELEN_TAGS",
+           "NEW_DEFAULTS"]
 
 #: The element tags read as Thelen 2003 muscles.
 THELEN_TAGS: tuple[str, ...] = ("Thelen2003Muscle", "Thelen2003Muscle_Deprecated")
@@ -199,33 +214,78 @@ _CORE_FIELDS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_len
 _OTHER_MUSCLE = re.compile(r"Muscle(_Deprecated)?$")
 
 
-def opensim_era(version: int) -> str:
-    """The OpenSim major version ("2.x", "3.x", "4.x") that writes a document Version.
+#: The OpenSim document Versions (``<OpenSimDocument Version=N>``), the one map of this package
+#: (docs/opensim3.md, docs/trials.md; from opensim-core's history): ``(lowest, highest, era, formulations,
+#: who writes it)`` in increasing order. ``formulations``: the models of ``Thelen2003Muscle`` that the
+#: OpenSim writing that Version ran, the default (the one :func:`native_formulation` gives) first.
+VERSIONS: tuple[tuple[int, int, str, tuple[str, ...], str], ...] = (
+    (0, 20302, "2.x", ("opensim2",), "OpenSim 2.x"),
+    (20303, 20303, "3.x", ("opensim3", "opensim3.0"),
+     "OpenSim 3.0's development builds of 2012, a format that many files shipped with 3.x keep"),
+    (20304, 29999, "3.x", ("opensim3", "opensim3.0"), "no known OpenSim writes it; taken as 3.x"),
+    (30000, 30000, "3.x", ("opensim3", "opensim3.0"),
+     "OpenSim 3.x: every 3.x release writes 30000, which cannot tell 3.0 from 3.1-3.3"),
+    (30001, 30499, "3.x", ("opensim3", "opensim3.0"), "no known OpenSim writes it; taken as 3.x"),
+    (30500, 30512, "3.x", ("opensim3",),
+     "an OpenSim 4.0 development build of 2014-05 to 2017-01, which still clamped the excitation as 3.1-3.3"),
+    (30513, 39999, "3.x", ("opensim4",),
+     "an OpenSim 4.0 development build of 2017-03 on, with 4.x's activation rule"),
+    (40000, 2**63, "4.x", ("opensim4",), "OpenSim 4.x"),
+)
 
-    20302 is OpenSim 2.4; 20303 was written by the 3.0 betas and by many files
-    shipped with 3.x, so it counts as 3.x; 30000-39999 is 3.x; >= 40000 is 4.x.
+
+def version_row(version: int) -> tuple[int, int, str, tuple[str, ...], str]:
+    """The row of :data:`VERSIONS` that holds a document Version (below 0: the first).
+
+    >>> version_row(30000)[3]
+    ('opensim3', 'opensim3.0')
+    >>> [version_row(v)[3][0] for v in (20302, 20303, 30000, 30512, 30513, 40000, 40600)]
+    ['opensim2', 'opensim3', 'opensim3', 'opensim3', 'opensim4', 'opensim4', 'opensim4']
     """
-    if version <= 20302:
-        return "2.x"
-    if version < 40000:
-        return "3.x"
-    return "4.x"
+    return next((row for row in VERSIONS if version <= row[1]), VERSIONS[-1])
+
+
+def opensim_era(version: int) -> str:
+    """The OpenSim file format ("2.x", "3.x", "4.x") of a document Version (:data:`VERSIONS`).
+
+    20302 is OpenSim 2.4; 20303 was written by the 3.0 development builds and
+    is kept by many files shipped with 3.x, so it counts as 3.x; 30000-39999
+    is 3.x (30500-39999 were written by OpenSim 4.0 development builds, in a
+    3.x-numbered format); >= 40000 is 4.x.
+    """
+    return version_row(version)[2]
 
 
 def native_formulation(tag: str, version: int) -> tuple[str, str]:
-    """(formulation, why) of a Thelen element read without an override.
+    """(formulation, why) of a Thelen element read without an override (:data:`VERSIONS`, docs/opensim3.md).
+
+    ``Thelen2003Muscle_Deprecated`` is OpenSim 2.x's model in every file. A
+    ``Thelen2003Muscle`` gets the model of the OpenSim that writes the
+    file's Version: ``"opensim2"`` up to 20302 (2.x); ``"opensim3"`` (OpenSim
+    3.1-3.3: the 4.x model with the excitation clamped to [minimum_activation,
+    1] in the activation ODE) from 20303 to 30512, since every 3.x release
+    writes 30000 and the 4.0 development builds up to 30512 still clamped;
+    ``"opensim4"`` from 30513 (2017-03, "removing internal (silent) clamping of
+    Muscle controls") on. Version 30000 cannot tell OpenSim 3.0 from 3.1-3.3,
+    whose activation rules differ: ``formulation="opensim3.0"`` (``--formulation
+    opensim3.0``) follows 3.0.
 
     >>> native_formulation("Thelen2003Muscle", 40000)
     ('opensim4', 'Thelen2003Muscle in a Version 40000 file (OpenSim 4.x)')
     >>> native_formulation("Thelen2003Muscle", 20302)[0], native_formulation("Thelen2003Muscle_Deprecated", 40600)[0]
     ('opensim2', 'opensim2')
+    >>> print(native_formulation("Thelen2003Muscle", 30000)[1])
+    Thelen2003Muscle in a Version 30000 file (OpenSim 3.x: every 3.x release writes 30000, which cannot tell 3.0 from 3.1-3.3; read as OpenSim 3.1-3.3's model, the excitation clamped to [minimum_activation, 1]; formulation opensim3.0 follows OpenSim 3.0)
     """
-    era = opensim_era(version)
     if tag == "Thelen2003Muscle_Deprecated":
         return "opensim2", f"Thelen2003Muscle_Deprecated (OpenSim 2.x's model) in a Version {version} file"
-    if era == "2.x":
-        return "opensim2", f"Thelen2003Muscle in a Version {version} file (OpenSim 2.x)"
-    return "opensim4", f"Thelen2003Muscle in a Version {version} file (OpenSim {era})"
+    _, _, _, forms, who = version_row(version)
+    form = forms[0]
+    if form == "opensim3":
+        who += "; read as OpenSim 3.1-3.3's model, the excitation clamped to [minimum_activation, 1]"
+        if "opensim3.0" in forms:
+            who += "; formulation opensim3.0 follows OpenSim 3.0"
+    return form, f"Thelen2003Muscle in a Version {version} file ({who})"
 
 
 class OsimModel:
@@ -241,12 +301,12 @@ class OsimModel:
         The ``<OpenSimDocument Version=...>`` attribute.
     opensim_version : str
         "2.x", "3.x" or "4.x" (see :func:`opensim_era`).
-    muscles : dict[str, MuscleParams | MuscleParams4]
+    muscles : dict[str, MuscleParams | MuscleParams3 | MuscleParams30 | MuscleParams4]
         Muscle name -> parameters (of the muscle's formulation), in file order.
     muscle_types : dict[str, str]
         Muscle name -> element tag (``Thelen2003Muscle`` or ``..._Deprecated``).
     formulation : dict[str, tuple[str, str]]
-        Muscle name -> (``"opensim2"`` or ``"opensim4"``, why).
+        Muscle name -> (``"opensim2"``, ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"``, why).
     skipped : list[tuple[str, str]]
         ``(name, type)`` of the other forces and muscles in the ForceSet.
     unused : dict[str, dict[str, str]]
@@ -348,9 +408,9 @@ class OsimModel:
         if len(groups) > 1:
             listed = "; ".join(f"{f}: {', '.join(ns)}" for f, (ns, _) in groups.items())
             raise ValueError(
-                f"{self.path}: the muscles are of two formulations ({listed}); a set of muscles is of one "
+                f"{self.path}: the muscles are of {len(groups)} formulations ({listed}); a set of muscles is of one "
                 "formulation: select muscles of one, split them with params_by_formulation(), or read the file "
-                "with read_osim(path, formulation='opensim2' or 'opensim4')"
+                "with read_osim(path, formulation=...) (one of 'opensim2', 'opensim3', 'opensim3.0', 'opensim4')"
             )
         return next(iter(groups.values()))[1]
 
@@ -453,7 +513,7 @@ def _reading(tag: str, version: int, formulation: str) -> tuple[dict[str, tuple[
     else:
         src = fixed = "the OpenSim 4.x default"
     four = {f: (v, core if f in _CORE_FIELDS else (fixed if f in _OPENSIM4_ONLY else src)) for f, v in DEFAULTS_OPENSIM4.items()}
-    if formulation == "opensim4":
+    if formulation != "opensim2":  # opensim3, opensim3.0 and opensim4 have the same fields
         return _NEW4_XML, four, False
     dflt = {f: (NEW_DEFAULTS[f], four[f if f != "vmax" else "max_contraction_velocity"][1]) for f in _NEW_XML}
     return _NEW_XML, dflt, True
@@ -517,8 +577,9 @@ def _resolve(
 def read_osim(path: str | os.PathLike, formulation: str | None = None) -> OsimModel:
     """Read the Thelen 2003 muscles of an OpenSim ``.osim`` model (see the module docstring).
 
-    ``formulation`` (``"opensim2"`` or ``"opensim4"``) reads every muscle as
-    that formulation; ``None`` (the default) picks by element and version.
+    ``formulation`` (``"opensim2"``, ``"opensim3"``, ``"opensim3.0"`` or
+    ``"opensim4"``) reads every muscle as that formulation; ``None`` (the
+    default) picks by element and version (:func:`native_formulation`).
     """
     if formulation is not None and formulation not in FORMULATIONS:
         params_class(formulation)  # ValueError naming the choices

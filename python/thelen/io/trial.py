@@ -31,8 +31,39 @@ its rows; with ``mtu_speed``, the same rows' lengthening speeds, the
 piecewise cubic Hermite interpolation instead), a dict of numbers, or a
 Signal. ``initial_state``: a states table (``NAME.activation`` and
 ``NAME.fiber_length``, or 4.x ``/forceset/NAME/activation``...), read at t0
-(linearly interpolated between two rows, which ``assumed`` says); without
-it the activation is the excitation at t0 and the fiber isometric.
+(linearly interpolated between two rows, which ``assumed`` says).
+
+The state at t0, ``start`` (docs/trials.md):
+
+* ``"opensim"``, the default without ``initial_state``: OpenSim's own
+  initialisation at t0, as a user comparing with OpenSim expects. The
+  activation is the excitation at t0; for ``"opensim3"`` and
+  ``"opensim3.0"`` muscles clamped to [minimum_activation, 1], the value
+  OpenSim 3.x writes back into the state. The fiber length is
+  ``thelen.equilibrium_fiber_length(params, a, lmt, mtu_speed=v,
+  method="opensim")`` at the muscle-tendon length and speed at t0 (OpenSim's
+  ``computeInitialFiberEquilibrium`` of the muscle's formulation: 4.6's
+  throws where it cannot equilibrate, an EquilibriumError here; 3.x's
+  warns and leaves the fiber at its optimal length, a note here). An
+  ``"opensim2"`` muscle gets the exact isometric fiber length: OpenSim 2.x's
+  ``computeIsometricForce`` solves the same isometric equation (the fiber
+  velocity zero, whatever the muscle-tendon speed) to within its 0.01 error
+  limit, and did not clamp the activation.
+* ``"equilibrium"``: the activation is the excitation at t0, the fiber
+  thelen's exact isometric equilibrium (:func:`thelen.equilibrium_fiber_length`,
+  ``method="exact"``) for every formulation.
+* ``"states"``, the default with ``initial_state`` (and only with one): the
+  states table at t0.
+
+``initial_state`` with ``start="opensim"`` or ``"equilibrium"`` is refused
+(an InputError naming both): the two ask for different states at t0.
+
+Versions: where the controls file's ``<OpenSimDocument Version>``, or the
+``OpenSimVersion=`` header line of an excitation or states table, says that
+another OpenSim wrote it than the one whose model a ``Thelen2003Muscle`` of
+the trial is read as, a note (``trial.notes``, also in ``trial.assumed``)
+says so and names the ``formulation`` that would follow the file; never an
+error, and never from an absence of evidence (``thelen.io.trial_versions``).
 
 Times: ``t0``/``t1`` default to the span that every input covers (with
 constants only: [0, 1] s); output times are the ``mtu_length`` table's rows
@@ -58,10 +89,11 @@ from ..errors import FileFormatError
 from ..signal import Signal
 from ..simulation import SIM_OUTPUTS_OF
 from .align import ARGUMENTS, TIME_TOL, _is_path, _listing
-from .trial_inputs import _excitations, _lengths, _rows, _start
+from .trial_inputs import STARTS, _excitations, _lengths, _rows, _start, _start_kind
 from .trial_times import DEFAULT_DT, _times
+from .trial_versions import version_notes
 
-__all__ = ["Trial", "load_trial", "merge_results", "TIME_TOL", "DEFAULT_DT"]
+__all__ = ["Trial", "load_trial", "merge_results", "TIME_TOL", "DEFAULT_DT", "STARTS"]
 
 
 # -- the trial -----------------------------------------------------------------------------------------------
@@ -85,18 +117,24 @@ class Trial:
     initial_activation, initial_fiber_length : ndarray (N,)
         The state at t0.
     initial_state : str
-        Where it comes from (a row of a states file, interpolated, or the
-        excitation and the isometric fiber length).
+        Where it comes from (a row of a states file, interpolated, OpenSim's
+        initialisation or thelen's equilibrium).
+    start : str
+        ``"opensim"``, ``"equilibrium"`` or ``"states"`` (the module docstring).
     sources : dict[str, str]
         What each input was (a file's path, a value, "DataFrame"...).
     assumed : list[str]
-        What was assumed, one sentence each.
+        What was assumed, one sentence each (the notes included, as ``note: ...``).
+    notes : list[str]
+        What the user should know, one sentence each: the files' OpenSim
+        versions against the formulation, OpenSim's warnings at t0 (the
+        command line prints them on stderr).
     outputs : tuple[str, ...] or None
         The quantities :meth:`simulate` returns by default (None: all).
     """
 
     def __init__(self, model, names, formulation, t, groups, initial_activation, initial_fiber_length, initial_state,
-                 sources, assumed, outputs=None) -> None:
+                 sources, assumed, outputs=None, *, start: str = "states", notes: Sequence[str] = ()) -> None:
         self.model = model
         self.names = list(names)
         self.formulation = dict(formulation)
@@ -109,6 +147,8 @@ class Trial:
         self.sources = dict(sources)
         self.assumed = list(assumed)
         self.outputs = outputs
+        self.start = start
+        self.notes = list(notes)
 
     def __repr__(self) -> str:
         forms = sorted({f for f, _ in self.formulation.values()})
@@ -233,6 +273,7 @@ def load_trial(
     mtu_length: Any,
     initial_state: Any = None,
     *,
+    start: str | None = None,
     mtu_speed: Any = None,
     muscles: Sequence[str] | str | None = None,
     formulation: str | None = None,
@@ -247,8 +288,13 @@ def load_trial(
 
     ``model``: a ``.osim`` path or an :class:`OsimModel`; ``muscles``: the
     muscles to simulate (default: every Thelen muscle of the model, in file
-    order); ``formulation``: read every muscle as ``"opensim2"`` or
-    ``"opensim4"`` (default: by element and file version). ``outputs``: the
+    order); ``formulation``: read every muscle as ``"opensim2"``,
+    ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"`` (default: by element
+    and file version, :func:`thelen.io.osim.native_formulation`). ``start``:
+    the state at t0, ``"opensim"`` (OpenSim's initialisation, the default
+    without ``initial_state``), ``"equilibrium"`` (thelen's exact isometric
+    fiber) or ``"states"`` (``initial_state``, the default with one); see
+    the module docstring. ``outputs``: the
     quantities :meth:`Trial.simulate` returns by default (the memory of the
     result is checked against them before any work). ``argument_names``
     renames the arguments in messages (``{"excitation": "--excitation"}``).
@@ -256,8 +302,10 @@ def load_trial(
     Raises NameMismatchError (a muscle without its column or control: the
     names on both sides), FileFormatError (a malformed file, times that do
     not cover the span), UnknownMuscleError, ValueError (a value out of its
-    range), MemoryError (a result beyond the memory limit), before any
-    simulation.
+    range; InputError for ``start``: an unknown value, ``"states"`` without
+    ``initial_state``, ``initial_state`` with another start),
+    EquilibriumError (no fiber equilibrium at t0, naming the muscle),
+    MemoryError (a result beyond the memory limit), before any simulation.
     """
     arg = {**ARGUMENTS, **(argument_names or {})}
     c = _Context(_model(model, formulation, arg), arg)
@@ -265,10 +313,12 @@ def load_trial(
     outputs = _check_outputs(c, outputs)
     groups = _excitations(c, excitation)
     mtu_of, mtu_table = _lengths(c, mtu_length, mtu_speed)
+    _start_kind(c, start, initial_state)  # a bad start is refused before the times are worked out
     t_out, final = _times(c, groups, mtu_of, mtu_table, t0, t1, dt, t, outputs)
-    a0, l0, how = _start(c, initial_state, final, float(t_out[0]))
+    a0, l0, how = _start(c, initial_state, final, float(t_out[0]), start)
+    version_notes(c)
     return Trial(c.m, c.names, c.forms, t_out, final, a0, l0, how, c.sources, c.assumed,
-                 None if outputs is None else tuple(outputs))
+                 None if outputs is None else tuple(outputs), start=c.start, notes=c.notes)
 
 
 class _Context:
@@ -277,8 +327,18 @@ class _Context:
     def __init__(self, m, arg: Mapping[str, str]) -> None:
         self.m, self.arg = m, arg
         self.assumed: list[str] = []
+        self.notes: list[str] = []
         self.sources: dict[str, str] = {}
         self.exc_where = ""  # where the excitations came from (for messages): set by _excitations
+        self.exc_file: Path | None = None  # the controls .xml read by _excitations
+        self.exc_table: Any = None  # the excitation table (a StoTable) read by _excitations
+        self.state_table: Any = None  # the states table read by _start
+        self.start = "states"  # set by _start
+
+    def note(self, text: str) -> None:
+        """A sentence the user should see: in ``notes`` and, as ``note: ...``, in ``assumed``."""
+        self.notes.append(text)
+        self.assumed.append(f"note: {text}")
 
     def choose(self, muscles: Sequence[str] | str | None) -> None:
         """The muscles (default: all, in file order), their formulations, and the sentences about them."""

@@ -18,8 +18,8 @@ import numpy as np
 
 from ..errors import FileFormatError, UnknownMuscleError
 from ..signal import Signal
-from .align import (TIME_TOL, _is_frame, _is_path, _listing, _mismatch, _unused, _where, by_name, mtu_length_table,
-                    mtu_speed_rows, muscle_columns, name_index, read_table)
+from .align import (TIME_TOL, _is_frame, _is_path, _listing, _mismatch, _setting, _unused, _where, by_name,
+                    mtu_length_table, mtu_speed_rows, muscle_columns, name_index, read_table)
 from .sto import StoTable
 
 if TYPE_CHECKING:
@@ -149,11 +149,12 @@ def _excitations(c: _Context, excitation: Any) -> list[tuple[np.ndarray, Any, Si
             raise FileFormatError(f"{p}: is a directory, expected a file (the excitations)")
         controls, exc_where, exc_kind = read_controls(p), str(p), "controls"
         sources["excitation"] = str(p)
+        c.exc_file = p
     elif isinstance(excitation, Mapping):
         controls, exc_where, exc_kind = excitation, f"{arg['excitation']} (a dict)", "dict"
         sources["excitation"] = "a dict of signals"
     elif _is_path(excitation) or isinstance(excitation, StoTable) or _is_frame(excitation):
-        exc_table = read_table(excitation, "the excitations")
+        exc_table = c.exc_table = read_table(excitation, "the excitations")
         exc_where, exc_kind = _where(exc_table), "table"
         sources["excitation"] = str(exc_table.path) if exc_table.path is not None else type(excitation).__name__
     if controls is not None:
@@ -320,33 +321,104 @@ def _lengths(c: _Context, mtu_length: Any, mtu_speed: Any):
 
 
 # -- the state at t0 ---------------------------------------------------------------------------------------
-def _start(c: _Context, initial_state: Any, final, t0: float) -> tuple[np.ndarray, np.ndarray, str]:
-    """(activation, fiber length, where they come from) at t0."""
-    from ..errors import EquilibriumError
-    from ..simulation import equilibrium_fiber_length
+#: The values of load_trial's ``start`` (docs/trials.md).
+STARTS = ("opensim", "equilibrium", "states")
+_CLAMPED = ("opensim3", "opensim3.0")  # OpenSim 3.x writes the clamped activation into the state at t0
 
+
+def _start_kind(c: _Context, start: Any, initial_state: Any) -> str:
+    """The start asked for (default: ``states`` with a states file, else ``opensim``); typed errors naming it."""
+    from ..errors import InputError
+
+    arg = c.arg
+    if start is None:
+        return "opensim" if initial_state is None else "states"
+    if not isinstance(start, str) or start not in STARTS:
+        raise InputError(f"{arg['start']} must be one of {', '.join(STARTS)}, got {start!r}", field="start",
+                         expected=" | ".join(STARTS))
+    if start == "states" and initial_state is None:
+        raise InputError(f"{_setting(arg, 'start', 'states')} reads the state at t0 from a states file: give "
+                         f"{arg['initial_state']} too", field="start", expected=f"with {arg['initial_state']}")
+    if start != "states" and initial_state is not None:
+        raise InputError(f"{_setting(arg, 'start', start)} computes the state at t0, and {arg['initial_state']} gives it: "
+                         f"give one (with {arg['initial_state']}, the start is the states file's)", field="start",
+                         expected=f"states with {arg['initial_state']}")
+    return start
+
+
+def _start(c: _Context, initial_state: Any, final, t0: float, start: Any = None) -> tuple[np.ndarray, np.ndarray, str]:
+    """(activation, fiber length, where they come from) at t0, as ``start`` says (see :func:`_start_kind`)."""
     names, forms, n, assumed, sources = c.names, c.forms, c.n, c.assumed, c.sources
-    if initial_state is not None:
-        a0, l0, how = _initial_state(initial_state, names, t0, [forms[nm][0] == "opensim2" for nm in names])
+    kind = _start_kind(c, start, initial_state)
+    c.start = kind
+    if kind == "states":
+        a0, l0, how, c.state_table = _initial_state(initial_state, names, t0, [forms[nm][0] == "opensim2" for nm in names])
         sources["initial_state"] = how
         assumed.append(f"initial state: {how}.")
+        return a0, l0, how
+    a0 = np.empty(n)
+    l0 = np.empty(n)
+    seen: dict[str, None] = {}
+    for idx, pg, sig, mt in final:
+        f = pg.formulation
+        seen[f] = None
+        u0 = np.broadcast_to(np.asarray(sig(t0), dtype=float).reshape(-1), (idx.size,))
+        lmt0 = np.broadcast_to(np.asarray(mt(t0), dtype=float).reshape(-1), (idx.size,))
+        if kind == "opensim" and f != "opensim2":
+            a0[idx] = np.clip(u0, np.asarray(pg.minimum_activation, dtype=float), 1.0) if f in _CLAMPED else u0
+            v0 = np.broadcast_to(np.asarray(mt.derivative(t0), dtype=float).reshape(-1), (idx.size,))
+            l0[idx] = _fiber_at_t0(c, pg, a0[idx], lmt0, v0, [names[i] for i in idx], t0, "opensim")
+        else:  # OpenSim 2.x's computeIsometricForce solves thelen's isometric equation (docs/trials.md)
+            a0[idx] = u0
+            l0[idx] = _fiber_at_t0(c, pg, a0[idx], lmt0, None, [names[i] for i in idx], t0, "exact")
+    if kind == "equilibrium":
+        how = "activation = excitation at t0, fiber length = thelen's exact isometric equilibrium (start equilibrium)"
     else:
-        a0 = np.empty(n)
-        l0 = np.empty(n)
-        for idx, pg, sig, mt in final:
-            a0[idx] = np.broadcast_to(np.asarray(sig(t0), dtype=float).reshape(-1), (idx.size,))
-            lmt0 = np.broadcast_to(np.asarray(mt(t0), dtype=float).reshape(-1), (idx.size,))
-            try:
-                l0[idx] = np.asarray(equilibrium_fiber_length(pg, a0[idx], lmt0), dtype=float)
-            except EquilibriumError as exc:
-                raise EquilibriumError(f"initial fiber length at t0 = {t0:g} s: {name_index(exc, [names[i] for i in idx])}") from None
-        how = "activation = excitation at t0, fiber length = isometric equilibrium"
-        assumed.append(f"initial state: {how}.")
+        parts = {"opensim2": "opensim2: activation = excitation at t0, fiber length = the isometric equilibrium "
+                             "(OpenSim 2.x's computeIsometricForce)",
+                 "opensim4": "opensim4: activation = excitation at t0, fiber length = OpenSim 4.6's "
+                             "computeInitialFiberEquilibrium at the muscle-tendon length and speed at t0"}
+        for f in _CLAMPED:
+            parts[f] = (f"{f}: activation = excitation at t0 clamped to [minimum_activation, 1] (OpenSim 3.x writes it "
+                        "back), fiber length = OpenSim 3.x's computeInitialFiberEquilibrium at the muscle-tendon length "
+                        "and speed at t0")
+        how = "OpenSim's initialisation at t0 (start opensim): " + "; ".join(parts[f] for f in seen)
+    sources["initial_state"] = how
+    assumed.append(f"initial state: {how}.")
     return a0, l0, how
 
 
-def _initial_state(source: Any, names: Sequence[str], t0: float, unit: Sequence[bool]) -> tuple[np.ndarray, np.ndarray, str]:
-    """Activation and fiber length per muscle at t0 from a states table (exact row, else linear interpolation)."""
+def _fiber_at_t0(c: _Context, params, a0, lmt0, v0, names: Sequence[str], t0: float, method: str) -> np.ndarray:
+    """equilibrium_fiber_length of one batch at t0; OpenSim's warnings become notes (c.notes and c.assumed)."""
+    import warnings
+
+    from ..errors import EquilibriumError
+    from ..simulation import equilibrium_fiber_length
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", RuntimeWarning)
+            if method == "opensim":
+                out = equilibrium_fiber_length(params, a0, lmt0, mtu_speed=v0, method="opensim")
+            else:
+                out = equilibrium_fiber_length(params, a0, lmt0)
+    except EquilibriumError as exc:
+        other = "equilibrium" if method == "opensim" else None
+        hint = (f"; {_setting(c.arg, 'start', other)} starts from thelen's exact isometric equilibrium instead"
+                if other else "")
+        raise EquilibriumError(f"initial fiber length at t0 = {t0:g} s: {name_index(exc, list(names))}{hint}",
+                               field=exc.field, value=exc.value, t=t0, expected=exc.expected, reason=exc.reason) from None
+    for w in caught:
+        if issubclass(w.category, RuntimeWarning):
+            msg = " ".join(str(w.message).split()).rstrip(".")
+            c.note(f"initial fiber length at t0 = {t0:g} s, {_listing(list(names), 6)}: {msg}.")
+    return np.asarray(out, dtype=float)
+
+
+def _initial_state(source: Any, names: Sequence[str], t0: float,
+                   unit: Sequence[bool]) -> tuple[np.ndarray, np.ndarray, str, StoTable]:
+    """Activation and fiber length per muscle at t0 from a states table (exact row, else linear interpolation);
+    (activation, fiber length, where they come from, the table)."""
     table = read_table(source, "the initial states")
     a, _ = muscle_columns(table, names, "activation")
     lm, _ = muscle_columns(table, names, "fiber_length")
@@ -370,4 +442,4 @@ def _initial_state(source: Any, names: Sequence[str], t0: float, unit: Sequence[
             raise ValueError(f"{where}: activation of {nm!r} at t0 = {t0:g} s is {float(a0[i])!r}, must be {must}")
         if not (np.isfinite(l0[i]) and l0[i] > 0):
             raise ValueError(f"{where}: fiber length of {nm!r} at t0 = {t0:g} s is {float(l0[i])!r}, must be > 0 m")
-    return np.ascontiguousarray(a0, float), np.ascontiguousarray(l0, float), how
+    return np.ascontiguousarray(a0, float), np.ascontiguousarray(l0, float), how, table
