@@ -164,7 +164,7 @@ def test_info_formulation_override_wording():
 
 @pytest.mark.parametrize("cmd", ["info", "curves", "equilibrium", "simulate"])
 def test_every_model_command_takes_formulation(cmd, tmp_path):
-    assert "--formulation opensim2|opensim4" in run(cmd, "--help").output
+    assert "--formulation opensim2|opensim3|opensim3.0|opensim4" in run(cmd, "--help").output
     extra = {"info": [], "curves": ["--muscle", "TRIlong", "-o", tmp_path / "c.png"],
              "equilibrium": ["--activation", "0.5", "--mtu-length", "0.25", "--muscle", "TRIlong"],
              "simulate": ["--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
@@ -172,9 +172,9 @@ def test_every_model_command_takes_formulation(cmd, tmp_path):
     out = run(cmd, ARM, *extra, "--formulation", "opensim4").output
     if cmd in ("info", "simulate", "curves"):
         assert "opensim4" in out
-    res = run(cmd, ARM, *extra, "--formulation", "opensim3", ok=False)
+    res = run(cmd, ARM, *extra, "--formulation", "opensim5", ok=False)
     assert res.exit_code == 2
-    assert_one_line_error(res, "--formulation", "opensim3")
+    assert_one_line_error(res, "--formulation", "opensim5")
 
 
 # -- curves ----------------------------------------------------------------------------------------
@@ -390,8 +390,13 @@ def test_simulate_reports_the_formulation(tmp_path):
     assert table.metadata["formulation"].startswith("opensim4 (formulation='opensim4' requested")
     assert len(table.labels) == len(thelen.SIM_OUTPUTS_OPENSIM4)
     p = read_osim(ARM, formulation="opensim4")["TRIlong"]
+    # without --initial-state the start is OpenSim's (4.6's computeInitialFiberEquilibrium, at speed 0 here)
+    lm0 = thelen.equilibrium_fiber_length(p, 0.3, 0.27, mtu_speed=0.0, method="opensim")
+    assert table.column("/forceset/TRIlong/fiber_length")[0] == float(lm0)
+    run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
+        "-o", out, "--formulation", "opensim4", "--start", "equilibrium")
     lm0 = thelen.equilibrium_fiber_length(p, 0.3, 0.27)
-    assert table.column("/forceset/TRIlong/fiber_length")[0] == pytest.approx(float(lm0), abs=1e-15)
+    assert read_sto(out).column("/forceset/TRIlong/fiber_length")[0] == pytest.approx(float(lm0), abs=1e-15)
 
 
 def test_simulate_a_model_of_both_formulations(tmp_path):

@@ -3,7 +3,10 @@
 The expected values are read independently of the package: a regular
 expression over the file text finds each muscle's block and its properties,
 and OpenSim's version rules (document Version <= 20302: 2.x, 20303-39999: 3.x,
->= 40000: 4.x) are applied here.
+>= 40000: 4.x) are applied here, with the formulation of a Thelen2003Muscle by
+Version (<= 20302: opensim2; 20303-30512, which every 3.x release and the 4.0
+development builds that still clamped the excitation wrote: opensim3; from
+30513 on: opensim4; docs/trials.md).
 """
 
 from __future__ import annotations
@@ -15,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from thelen import FileFormatError, MuscleParams, MuscleParams4, UnknownMuscleError
+from thelen import FileFormatError, MuscleParams, MuscleParams3, MuscleParams30, MuscleParams4, UnknownMuscleError
 from thelen.io import NEW_DEFAULTS, OsimModel, opensim_era, read_osim
+from thelen.io.osim import VERSIONS, native_formulation, version_row
 
 from broken_files import BROKEN, assert_broken
 
@@ -97,7 +101,8 @@ def expected_values(version: int, tag: str, props: dict, dprops: dict, formulati
     """(field -> value, fields not given by the file) by the rules of the spec and the module docstring.
 
     A 2.x Thelen2003Muscle or a _Deprecated is "old" (opensim2 by default), a 3.x/4.x
-    Thelen2003Muscle "new" (opensim4 by default); ``formulation`` overrides."""
+    Thelen2003Muscle "new" (opensim3 or opensim4 by default, the same fields and values);
+    ``formulation`` overrides."""
     old = tag == "Thelen2003Muscle_Deprecated" or version <= 20302
     form = formulation or ("opensim2" if old else "opensim4")
     if form == "opensim2":
@@ -130,7 +135,10 @@ def expected_values(version: int, tag: str, props: dict, dprops: dict, formulati
 
 
 # -- the copied models, every muscle and every property --------------------------------
-@pytest.mark.parametrize("formulation", [None, "opensim2", "opensim4"])
+CLASSES = {"opensim2": MuscleParams, "opensim3": MuscleParams3, "opensim3.0": MuscleParams30, "opensim4": MuscleParams4}
+
+
+@pytest.mark.parametrize("formulation", [None, "opensim2", "opensim3", "opensim3.0", "opensim4"])
 @pytest.mark.parametrize("rel", sorted(MODELS))
 def test_copied_model_matches_independent_reading(rel, formulation):
     path = DATA / rel
@@ -143,10 +151,11 @@ def test_copied_model_matches_independent_reading(rel, formulation):
     assert model.names == list(rmuscles)  # file order
     for name, (tag, props) in rmuscles.items():
         assert model.muscle_types[name] == tag
-        native = "opensim2" if tag.endswith("_Deprecated") or version <= 20302 else "opensim4"
+        native = ("opensim2" if tag.endswith("_Deprecated") or version <= 20302 else
+                  "opensim3" if version <= 30512 else "opensim4")
         form = formulation or native
         assert model.formulation[name][0] == form == model[name].formulation
-        assert type(model[name]) is (MuscleParams if form == "opensim2" else MuscleParams4)
+        assert type(model[name]) is CLASSES[form]
         want, missing = expected_values(version, tag, props, rdefaults.get(tag, {}), formulation)
         got = model[name].as_dict()
         assert set(got) == set(want)
@@ -256,18 +265,45 @@ def test_tug_of_war_omitted_props_take_4x_defaults():
 
 
 def test_3x_file_takes_the_4x_defaults(tmp_path):
-    """A Version 30000 (or 20303) Thelen2003Muscle is opensim4 with 4.6's defaults (3.x's where verified)."""
+    """A Version 30000 (or 20303) Thelen2003Muscle is opensim3 (OpenSim 3.1-3.3) with 4.6's defaults (3.x's
+    where verified); the why says that 30000 cannot tell 3.0 from 3.1-3.3 and that opensim3.0 follows 3.0."""
+    four = read_osim(DATA / "Tug_of_War.osim")
     for version in ("30000", "20303"):
         path = tmp_path / f"tug_{version}.osim"
         path.write_text((DATA / "Tug_of_War.osim").read_text().replace('Version="40000"', f'Version="{version}"'))
         model = read_osim(path)
         assert model.opensim_version == "3.x"
         for name in model:
-            assert model.formulation[name] == ("opensim4", f"Thelen2003Muscle in a Version {version} file (OpenSim 3.x)")
-            assert model[name] == read_osim(DATA / "Tug_of_War.osim")[name]
+            form, why = model.formulation[name]
+            assert form == "opensim3" and type(model[name]) is MuscleParams3
+            assert why.startswith(f"Thelen2003Muscle in a Version {version} file (")
+            assert "OpenSim 3.1-3.3's model, the excitation clamped to [minimum_activation, 1]" in why
+            assert "formulation opensim3.0 follows OpenSim 3.0" in why
+            assert model[name].as_dict() == four[name].as_dict()
             reasons = model.assumed_reason[name]
             assert reasons["flen"] == "the OpenSim 3.x default (v3.2.0's, = 4.6's)"
             assert reasons["minimum_activation"] == "fixed in OpenSim 3.x (= the 4.6 default)"
+        assert "cannot tell 3.0 from 3.1-3.3" in model.formulation[model.names[0]][1] or version == "20303"
+        three0 = read_osim(path, formulation="opensim3.0")
+        assert {three0[n].formulation for n in three0} == {"opensim3.0"}
+        assert all(three0[n].as_dict() == four[n].as_dict() for n in three0)
+
+
+def test_the_version_map_is_one_table():
+    """Every Version falls in one row of io/osim.VERSIONS, in order, and the formulation of a
+    Thelen2003Muscle follows the spec's map: 2.x opensim2, 3.x and the clamping 4.0 builds opensim3,
+    from 30513 (2017-03, the excitation clamp removed) opensim4."""
+    assert VERSIONS[0][0] == 0 and all(a[1] + 1 == b[0] for a, b in zip(VERSIONS, VERSIONS[1:]))
+    want = {20302: "opensim2", 20303: "opensim3", 30000: "opensim3", 30505: "opensim3", 30512: "opensim3",
+            30513: "opensim4", 30517: "opensim4", 40000: "opensim4", 40600: "opensim4"}
+    for version, form in want.items():
+        assert native_formulation("Thelen2003Muscle", version)[0] == form == version_row(version)[3][0], version
+        assert native_formulation("Thelen2003Muscle_Deprecated", version)[0] == "opensim2"
+    assert version_row(30000)[3] == ("opensim3", "opensim3.0") and version_row(30512)[3] == ("opensim3",)
+    assert "cannot tell 3.0 from 3.1-3.3" in native_formulation("Thelen2003Muscle", 30000)[1]
+    for version in (30500, 30512):
+        path_why = native_formulation("Thelen2003Muscle", version)[1]
+        assert "OpenSim 4.0 development build" in path_why and "opensim3.0" not in path_why
 
 
 def test_formulation_override_on_a_2x_file():
@@ -309,8 +345,8 @@ def test_formulation_override_on_omitted_2x_values(tmp_path):
 
 
 def test_invalid_formulation():
-    with pytest.raises(ValueError, match="opensim2"):
-        read_osim(DATA / "Tug_of_War.osim", formulation="opensim3")
+    with pytest.raises(ValueError, match="opensim2.*opensim3.*opensim3.0.*opensim4"):
+        read_osim(DATA / "Tug_of_War.osim", formulation="opensim5")
 
 
 def test_new_defaults_constant_matches_spec_table():
@@ -546,7 +582,7 @@ OPENSIM_CHECKED = ["models/arm26.osim", "models/Tug_of_War.osim", "models/legacy
 def test_values_agree_with_opensim(rel):
     """For 3.x/4.x files, OpenSim 4.6's own Thelen2003Muscle has every value we read."""
     osim = _import_opensim()
-    model = read_osim(DATA / rel)
+    model = read_osim(DATA / rel, formulation="opensim4")  # the 20303 file is opensim3 by default: 4.6 reads it as 4.x
     om = osim.Model(str(DATA / rel))
     muscles = om.getMuscles()
     assert muscles.getSize() == len(model)

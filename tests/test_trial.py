@@ -262,3 +262,156 @@ def test_cli_outputs_with_a_plot_still_draw_it(tmp_path):
     run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
         "--outputs", "fiber_length", "-o", out, "--plot", png, "-q")
     assert read_sto(out).labels == ["/forceset/TRIlong/fiber_length"] and png.stat().st_size > 10_000
+
+
+# -- the state at t0: start= (docs/trials.md) ---------------------------------------------------------------
+OS4 = DATA / "leg6dof9musc_os4x"
+MODEL4 = OS4 / "leg6dof9musc_RRA_adjusted.osim"
+CONTROLS4 = OS4 / "leg6dof9musc_CMC_controls.xml"
+LENGTHS4 = OS4 / "leg6dof9musc_CMC_MuscleTendonLength_opensim46.sto"
+SPEEDS4 = OS4 / "leg6dof9musc_CMC_MuscleTendonLengtheningSpeed_opensim46.sto"
+STATES4 = OS4 / "leg6dof9musc_CMC_states.sto"
+OS3 = DATA / "gait2354_os3x"
+MODEL3 = OS3 / "subject01_simbody_adjusted.osim"  # a 3.x trial's model, re-saved in 4.0's format (Version 40000)
+CONTROLS3 = OS3 / "subject01_walk1_controls.xml"  # Version 30000
+LENGTHS3 = OS3 / "subject01_walk1_CMC_MuscleTendonLength_opensim46.sto"
+TWO = ["soleus_r", "tib_ant_r"]
+
+
+def test_without_states_the_start_is_opensims():
+    """The default without initial_state: OpenSim 4.6's initialisation at t0, the speed at t0 shared."""
+    tr = load_trial(MODEL4, CONTROLS4, LENGTHS4, mtu_speed=SPEEDS4, muscles=TWO)
+    assert tr.start == "opensim" and "OpenSim's initialisation at t0 (start opensim)" in tr.initial_state
+    lt, st = read_sto(LENGTHS4), read_sto(SPEEDS4)
+    p = read_osim(MODEL4).params(TWO)
+    u0 = np.array([thelen.io.read_controls(CONTROLS4)[f"{n}.excitation"].values[0] for n in TWO])  # node 0 at t0
+    lmt0 = np.array([lt.column(n)[0] for n in TWO])
+    v0 = np.array([st.column(n)[0] for n in TWO])
+    assert np.array_equal(tr.initial_activation, u0)
+    assert np.array_equal(tr.initial_fiber_length, thelen.equilibrium_fiber_length(p, u0, lmt0, mtu_speed=v0, method="opensim"))
+    exact = load_trial(MODEL4, CONTROLS4, LENGTHS4, mtu_speed=SPEEDS4, muscles=TWO, start="equilibrium")
+    assert exact.start == "equilibrium" and np.array_equal(exact.initial_activation, u0)
+    assert np.array_equal(exact.initial_fiber_length, thelen.equilibrium_fiber_length(p, u0, lmt0))
+    assert np.abs(exact.initial_fiber_length - tr.initial_fiber_length).max() > 1e-6  # the speed at t0 matters
+    assert "thelen's exact isometric equilibrium (start equilibrium)" in " ".join(exact.assumed)
+    with_states = load_trial(MODEL4, CONTROLS4, LENGTHS4, STATES4, muscles=TWO)
+    assert with_states.start == "states" and load_trial(MODEL4, CONTROLS4, LENGTHS4, STATES4, muscles=TWO,
+                                                        start="states").initial_state == with_states.initial_state
+
+
+def test_the_opensim_start_of_an_opensim2_muscle_is_the_isometric_fiber():
+    """OpenSim 2.x's computeIsometricForce solves the isometric equation: the opensim2 start is thelen's exact one."""
+    a = load_trial(MODEL, CONTROLS, LENGTHS, muscles=TWO)
+    b = load_trial(MODEL, CONTROLS, LENGTHS, muscles=TWO, start="equilibrium")
+    assert a.start == "opensim" and "OpenSim 2.x's computeIsometricForce" in a.initial_state
+    assert np.array_equal(a.initial_fiber_length, b.initial_fiber_length)
+    assert np.array_equal(a.initial_activation, b.initial_activation)
+
+
+def test_opensim3_starts_from_the_clamped_activation(tmp_path):
+    """OpenSim 3.x writes clamp(a, a_min, 1) back into the state at t0; 4.x does not."""
+    path = tmp_path / "tug_30000.osim"
+    path.write_text((DATA / "Tug_of_War.osim").read_text().replace('Version="40000"', 'Version="30000"'))
+    for form, a0 in (("opensim3", 0.01), ("opensim3.0", 0.01), ("opensim4", 0.0)):
+        tr = load_trial(path, 0.0, 0.31, formulation=None if form == "opensim3" else form, t1=0.01)
+        assert {f for f, _ in tr.formulation.values()} == {form}
+        assert np.array_equal(tr.initial_activation, [a0, a0]), form
+        p = read_osim(path, formulation=form).params()
+        assert np.array_equal(tr.initial_fiber_length, thelen.equilibrium_fiber_length(p, a0, 0.31, 0.0, method="opensim"))
+        assert ("clamped to [minimum_activation, 1]" in tr.initial_state) == (form != "opensim4")
+        assert tr.simulate().success
+    eq = load_trial(path, 0.0, 0.31, t1=0.01, start="equilibrium")
+    assert np.array_equal(eq.initial_activation, [0.0, 0.0])  # thelen's start: the excitation as it is
+
+
+def test_opensim3_start_that_fails_leaves_the_fiber_optimal_with_a_note():
+    """Where OpenSim 3.x's initialisation finds nothing in 200 iterations it warned and went on at the optimal
+    fiber length: the trial does the same, with a note (TRIlong shortening at 3 m/s at full activation)."""
+    t = [0.0, 0.01]
+    lengths = thelen.io.StoTable.from_columns(t, {"TRIlong": [0.3, 0.27]})
+    speeds = thelen.io.StoTable.from_columns(t, {"TRIlong": [-3.0, -3.0]})
+    tr = load_trial(DATA / "models/arm26.osim", 1.0, lengths, mtu_speed=speeds, muscles=["TRIlong"], formulation="opensim3")
+    p = read_osim(DATA / "models/arm26.osim")["TRIlong"]
+    assert tr.initial_fiber_length[0] == p.optimal_fiber_length
+    assert len(tr.notes) == 1 and "found no equilibrium fiber length" in tr.notes[0] and "TRIlong" in tr.notes[0]
+    assert f"note: {tr.notes[0]}" in tr.assumed
+
+
+def test_start_errors_name_the_option():
+    with pytest.raises(thelen.errors.InputError, match="start must be one of opensim, equilibrium, states, got 'exact'") as e:
+        load_trial(ARM, 0.2, 0.3, start="exact")
+    assert e.value.field == "start"
+    with pytest.raises(thelen.errors.InputError, match="start='states' reads the state at t0 from a states file: give "
+                                                       "initial_state too"):
+        load_trial(ARM, 0.2, 0.3, start="states")
+    for start in ("opensim", "equilibrium"):
+        with pytest.raises(thelen.errors.InputError, match=f"start='{start}' computes the state at t0, and initial_state "
+                                                           "gives it"):
+            load_trial(MODEL, CONTROLS, LENGTHS, STATES, start=start)
+
+
+def test_cli_start(tmp_path):
+    out = tmp_path / "o.sto"
+    base = ["simulate", MODEL4, "--muscle", "soleus_r", "--excitation", CONTROLS4, "--mtu-length", LENGTHS4,
+            "--t1", "0.85", "-o", out, "-q"]
+    run(*base)
+    default = read_sto(out)
+    assert default.metadata["initial_state"].startswith("OpenSim's initialisation at t0 (start opensim)")
+    run(*base, "--start", "opensim")
+    assert np.array_equal(read_sto(out).data, default.data)
+    run(*base, "--start", "equilibrium")
+    assert read_sto(out).metadata["initial_state"].startswith("activation = excitation at t0, fiber length = thelen's")
+    res = run(*base, "--start", "states", ok=False)
+    assert res.exit_code == 1 and res.stderr.startswith("thelen: error: --start states reads the state at t0")
+    assert "--initial-state" in res.stderr
+    res = run(*base, "--start", "equilibrium", "--initial-state", STATES4, ok=False)
+    assert res.exit_code == 1 and "--start equilibrium computes the state at t0, and --initial-state gives it" in res.stderr
+    res = run(*base, "--start", "exact", ok=False)
+    assert res.exit_code == 2 and "--start" in res.stderr and "'exact'" in res.stderr
+    assert "opensim|equilibrium|states" in run("simulate", "--help").output
+
+
+# -- notes when a file's OpenSim version points at another model ------------------------------------------------
+def test_a_3x_controls_file_beside_a_4x_model_is_noted():
+    tr = load_trial(MODEL3, CONTROLS3, LENGTHS3, muscles=["soleus_r"], t1=0.84)
+    assert len(tr.notes) == 1
+    note = tr.notes[0]
+    assert note.startswith("subject01_walk1_controls.xml: Version 30000 (OpenSim 3.x") and "cannot tell 3.0 from 3.1-3.3" in note
+    assert "read as opensim4" in note and "formulation='opensim3' follows them" in note
+    assert "formulation='opensim3.0' for OpenSim 3.0" in note and f"note: {note}" in tr.assumed
+    for form in ("opensim3", "opensim3.0"):  # what the file says: no note
+        assert load_trial(MODEL3, CONTROLS3, LENGTHS3, muscles=["soleus_r"], t1=0.84, formulation=form).notes == []
+
+
+def test_a_2x_controls_file_beside_a_4x_model_is_noted():
+    tr = load_trial(MODEL4, CONTROLS, LENGTHS4, muscles=TWO, t1=0.9)
+    assert len(tr.notes) == 1 and tr.notes[0].startswith("leg6dof9musc_added_mass_controls.xml: Version 20302 (OpenSim 2.x)")
+    assert "all 2 muscles are read as opensim4" in tr.notes[0] and "formulation='opensim2' follows them" in tr.notes[0]
+    assert load_trial(MODEL4, CONTROLS, LENGTHS4, muscles=TWO, t1=0.9, formulation="opensim2").notes == []
+
+
+def test_only_positive_evidence_gives_a_note(tmp_path):
+    # the 2.x trial (model, controls 20302, states without OpenSimVersion=) and the 4.x trial (model and controls
+    # 40000; CMC's 4.x states have no OpenSimVersion= either): nothing to say
+    assert load_trial(MODEL, CONTROLS, LENGTHS, STATES, muscles=TWO).notes == []
+    assert load_trial(MODEL4, CONTROLS4, LENGTHS4, STATES4, muscles=TWO).notes == []
+    # a states table whose header says OpenSim 4.6 wrote it, beside the 2.x model
+    text = STATES.read_text()
+    states46 = tmp_path / "states46.sto"
+    states46.write_text(text.replace("endheader", "OpenSimVersion=4.6-2026-06-22-85aaf64\nendheader", 1))
+    tr = load_trial(MODEL, CONTROLS, LENGTHS, states46, muscles=TWO)
+    assert len(tr.notes) == 1 and tr.notes[0].startswith("states46.sto: its header says OpenSimVersion=4.6-2026-06-22")
+    assert "read as opensim2" in tr.notes[0] and "formulation='opensim4' follows them" in tr.notes[0]
+    # the muscle-tendon lengths (OpenSim 4.6's, beside the 2.x model) are geometry: no note
+    assert "OpenSimVersion" in read_sto(LENGTHS).metadata
+
+
+def test_cli_prints_the_version_note(tmp_path):
+    out = tmp_path / "o.sto"
+    args = ["simulate", MODEL3, "--muscle", "soleus_r", "--excitation", CONTROLS3, "--mtu-length", LENGTHS3,
+            "--t1", "0.84", "-o", out, "-q"]
+    res = run(*args)
+    assert res.stdout == "" and res.stderr.startswith("thelen: note: subject01_walk1_controls.xml: Version 30000")
+    assert "--formulation opensim3 follows them (--formulation opensim3.0 for OpenSim 3.0" in res.stderr
+    res = run(*args, "--formulation", "opensim3")
+    assert res.stderr == "" and read_sto(out).metadata["formulation"].startswith("opensim3 (formulation='opensim3'")
