@@ -572,3 +572,36 @@ def test_simulate_takes_opensim4_excitations_outside_0_1(tmp_path):
               "--mtu-length", "0.3", "--t1", "0.05", "-o", tmp_path / "no.sto", ok=False)
     assert bad.exit_code == 1 and "--excitation must be in [0, 1], got 1.2" in bad.output
     assert not (tmp_path / "no.sto").exists()
+
+
+# -- a 3.x model file: opensim3 by default, every command (docs/trials.md) -----------------------------------
+def _tug(tmp_path, version="30000"):
+    path = tmp_path / f"tug_{version}.osim"
+    path.write_text((DATA / "Tug_of_War.osim").read_text().replace('Version="40000"', f'Version="{version}"'))
+    return path
+
+
+def test_a_3x_model_file_is_opensim3_and_says_why(tmp_path):
+    out = " ".join(run("info", _tug(tmp_path)).output.split())
+    assert "opensim3: Thelen2003Muscle in a Version 30000 file (OpenSim 3.x: every 3.x release writes 30000" in out
+    assert "cannot tell 3.0 from 3.1-3.3" in out and "formulation opensim3.0 follows OpenSim 3.0" in out
+    out = run("info", _tug(tmp_path), "--formulation", "opensim3.0").output
+    assert "opensim3.0: formulation='opensim3.0' requested (the default for a Thelen2003Muscle in a Version 30000" in out
+    assert "opensim4: Thelen2003Muscle in a Version 30513 file" in run("info", _tug(tmp_path, "30513")).output
+    assert "opensim3: Thelen2003Muscle in a Version 30512 file" in run("info", _tug(tmp_path, "30512")).output
+
+
+def test_equilibrium_opensim_takes_3x_muscles(tmp_path):
+    out = run("equilibrium", _tug(tmp_path), "--activation", "0.5", "--mtu-length", "0.31", "--method", "opensim").output
+    assert out.startswith("OpenSim 3.x's initial fiber equilibrium") and "opensim3" in out
+    p = read_osim(_tug(tmp_path))["muscle1"]
+    assert f"{float(thelen.equilibrium_fiber_length(p, 0.5, 0.31, 0.0, method='opensim')):.9f}" in out
+
+
+def test_simulate_a_3x_model_starts_as_3x_did(tmp_path):
+    out = tmp_path / "o.sto"
+    run("simulate", _tug(tmp_path), "--excitation", "0", "--mtu-length", "0.31", "--t1", "0.01", "-o", out, "-q")
+    table = read_sto(out)
+    assert table.metadata["formulation"].startswith("opensim3 (Thelen2003Muscle in a Version 30000 file")
+    assert table.column("/forceset/muscle1/activation")[0] == 0.01  # the excitation 0 clamped and written back
+    assert "clamped to [minimum_activation, 1]" in table.metadata["initial_state"]

@@ -81,8 +81,9 @@ def fit_command(model, muscle, excitation, mtu_length, measured, free, rtol, out
     if not traces:
         raise fail(f"{tab.path}: no column of muscle {name!r} is a quantity of the model (e.g. /forceset/{name}/tendon_force)")
     # the muscle's inputs as thelen simulate reads them (matched by name, the same interpolation)
+    # (only the inputs are used: the fit starts from its own state, so the start is the one that needs no speed)
     trial = load_trial(m, excitation=_value_or_path(excitation), mtu_length=_value_or_path(mtu_length), muscles=[name],
-                       formulation=formulation, t=t)
+                       formulation=formulation, t=t, start="equilibrium")
     _, _, exc_sig, mtu_sig = trial.groups[0]
     exc_sig = exc_sig.row(0) if exc_sig.n_muscles else exc_sig
     mtu_sig = mtu_sig.row(0) if mtu_sig.n_muscles else mtu_sig

@@ -5,14 +5,16 @@ each muscle of an ``.osim`` model is in equilibrium at one activation, for
 one muscle-tendon length (a value, m) or for a table of them (a column per
 muscle, as OpenSim's MuscleAnalysis writes ``*_Length.sto``; matched by
 name as :func:`thelen.io.load_trial` matches). Each muscle uses its own
-formulation (docs/model.md for opensim2, docs/opensim4.md for opensim4);
-muscles of both formulations are computed as two batches.
+formulation (docs/model.md for opensim2, docs/opensim3.md for opensim3 and
+opensim3.0, docs/opensim4.md for opensim4); the muscles of each formulation
+are computed as one batch.
 
 ``method="exact"`` is the isometric fiber length
-(:func:`thelen.equilibrium_fiber_length`); ``method="opensim"`` (opensim4
-muscles only) is OpenSim 4.6's ``computeInitialFiberEquilibrium``, which
-shares ``mtu_speed`` between fiber and tendon. Where OpenSim would end at
-the minimum fiber length with a warning, the result says so in ``notes``
+(:func:`thelen.equilibrium_fiber_length`); ``method="opensim"`` (opensim3,
+opensim3.0 and opensim4 muscles) is OpenSim's ``computeInitialFiberEquilibrium``
+(4.6's, which shares ``mtu_speed`` between fiber and tendon, or 3.x's:
+docs/opensim3.md §4). Where OpenSim would end at the minimum fiber length
+(or, 3.x, at the optimal one) with a warning, the result says so in ``notes``
 (sentences; no Python warning is raised); where OpenSim throws, this raises
 :class:`~thelen.errors.EquilibriumError` naming the muscle, and the table
 and time where there is one.
@@ -79,7 +81,12 @@ class EquilibriumTable:
         why, then a row per time with a column per muscle (fiber lengths, m)."""
         from .._text import formulation_lines, table
 
-        how = "OpenSim 4.6's initial fiber equilibrium" if self.method == "opensim" else "isometric fiber length"
+        how = "isometric fiber length"
+        if self.method == "opensim":
+            three = set(self.formulations.values()) - {"opensim4"}
+            how = ("OpenSim 4.6's initial fiber equilibrium" if not three else
+                   "OpenSim 3.x's initial fiber equilibrium" if three == set(self.formulations.values()) else
+                   "OpenSim's initial fiber equilibrium (3.x's for opensim3 and opensim3.0, 4.6's for opensim4)")
         if self.time is None:
             value = float(self.mtu_length[0])
             rows = [[n, f"{value:.6g}", f"{self.fiber_length[i]:.9f}", f"{self.norm_fiber_length[i]:.6f}",
