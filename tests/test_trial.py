@@ -415,3 +415,9 @@ def test_cli_prints_the_version_note(tmp_path):
     assert "--formulation opensim3 follows them (--formulation opensim3.0 for OpenSim 3.0" in res.stderr
     res = run(*args, "--formulation", "opensim3")
     assert res.stderr == "" and read_sto(out).metadata["formulation"].startswith("opensim3 (formulation='opensim3'")
+
+
+def test_the_default_start_is_said():
+    text = " ".join(load_trial(ARM, 0.2, 0.3, t1=0.01).assumed)
+    assert "(start='opensim' is the default without initial_state; start='equilibrium' starts from thelen's" in text
+    assert "is the default" not in " ".join(load_trial(ARM, 0.2, 0.3, t1=0.01, start="opensim").assumed)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import click
 import numpy as np
@@ -18,11 +18,25 @@ import numpy as np
 from .errors import ThelenError
 
 __all__ = ["CliError", "Group", "Finite", "Threads", "fail", "one_line", "as_number", "FORMULATION_CHOICES",
-           "FORMULATION_METAVAR"]
+           "FORMULATION_METAVAR", "FORMULATION_HELP", "formulation_option"]
 
 #: The values of every command's ``--formulation`` (docs/trials.md says which file gets which by default).
 FORMULATION_CHOICES = ("opensim2", "opensim3", "opensim3.0", "opensim4")
 FORMULATION_METAVAR = "|".join(FORMULATION_CHOICES)
+
+FORMULATION_HELP = (
+    "Read every muscle of MODEL as this formulation: opensim2 (OpenSim 2.x Thelen2003Muscle, "
+    "4.x Thelen2003Muscle_Deprecated), opensim3 (OpenSim 3.1-3.3 Thelen2003Muscle), opensim3.0 (OpenSim 3.0's) "
+    "or opensim4 (OpenSim 4.x Thelen2003Muscle). Default: by element and file version (2.x files, Version <= "
+    "20302, and _Deprecated elements: opensim2; a Thelen2003Muscle in a 3.x file, Version 20303-30512: opensim3, "
+    "since 30000 cannot tell 3.0 from 3.1-3.3; from 30513 on: opensim4)."
+)
+
+
+def formulation_option(fn: Callable) -> Callable:
+    """The ``--formulation`` option of the commands that read a model file."""
+    return click.option("--formulation", type=click.Choice(FORMULATION_CHOICES), default=None,
+                        metavar=FORMULATION_METAVAR, help=FORMULATION_HELP)(fn)
 
 
 # -- errors: one line -------------------------------------------------------------------------

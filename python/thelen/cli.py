@@ -27,7 +27,7 @@ from . import _text as text
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._progress import Progress
 from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
-from ._click import FORMULATION_CHOICES, FORMULATION_METAVAR, Finite, Group, Threads, as_number as _as_number, fail as _fail
+from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail, formulation_option as _formulation_option
 from .io.sto import header_text
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
@@ -41,20 +41,6 @@ LARGE_OUTPUT = 100e6
 
 
 FINITE = Finite()
-FORMULATION_HELP = (
-    "Read every muscle of MODEL as this formulation: opensim2 (OpenSim 2.x Thelen2003Muscle, "
-    "4.x Thelen2003Muscle_Deprecated), opensim3 (OpenSim 3.1-3.3 Thelen2003Muscle), opensim3.0 (OpenSim 3.0's) "
-    "or opensim4 (OpenSim 4.x Thelen2003Muscle). Default: by element and file version (2.x files, Version <= "
-    "20302, and _Deprecated elements: opensim2; a Thelen2003Muscle in a 3.x file, Version 20303-30512: opensim3, "
-    "since 30000 cannot tell 3.0 from 3.1-3.3; from 30513 on: opensim4)."
-)
-
-
-def _formulation_option(fn: Callable) -> Callable:
-    return click.option("--formulation", type=click.Choice(FORMULATION_CHOICES), default=None,
-                        metavar=FORMULATION_METAVAR, help=FORMULATION_HELP)(fn)
-
-
 def _value_or_path(spec: str | None) -> Any:
     """A VALUE argument as a float, a file name as it is."""
     if spec is None:
@@ -139,7 +125,6 @@ Start here:
 Run 'thelen COMMAND --help' for the details and more examples of a command.
 Units are SI throughout: s, m, N, rad.
 """
-
 
 
 
@@ -448,7 +433,6 @@ Examples:
   thelen simulate gait.osim --excitation gait_controls.xml --mtu-length gait_Length.sto \\
       --outputs activation,fiber_length,tendon_force -o out.csv
 """
-
 
 
 

@@ -384,7 +384,10 @@ def _start(c: _Context, initial_state: Any, final, t0: float, start: Any = None)
                         "and speed at t0")
         how = "OpenSim's initialisation at t0 (start opensim): " + "; ".join(parts[f] for f in seen)
     sources["initial_state"] = how
-    assumed.append(f"initial state: {how}.")
+    default = (f" ({_setting(c.arg, 'start', 'opensim')} is the default without {c.arg['initial_state']}; "
+               f"{_setting(c.arg, 'start', 'equilibrium')} starts from thelen's exact isometric equilibrium)"
+               if start is None else "")
+    assumed.append(f"initial state: {how}{default}.")
     return a0, l0, how
 
 
