@@ -164,7 +164,7 @@ def test_info_formulation_override_wording():
 
 @pytest.mark.parametrize("cmd", ["info", "curves", "equilibrium", "simulate"])
 def test_every_model_command_takes_formulation(cmd, tmp_path):
-    assert "--formulation opensim2|opensim4" in run(cmd, "--help").output
+    assert "--formulation opensim2|opensim3|opensim3.0|opensim4" in run(cmd, "--help").output
     extra = {"info": [], "curves": ["--muscle", "TRIlong", "-o", tmp_path / "c.png"],
              "equilibrium": ["--activation", "0.5", "--mtu-length", "0.25", "--muscle", "TRIlong"],
              "simulate": ["--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
@@ -172,9 +172,9 @@ def test_every_model_command_takes_formulation(cmd, tmp_path):
     out = run(cmd, ARM, *extra, "--formulation", "opensim4").output
     if cmd in ("info", "simulate", "curves"):
         assert "opensim4" in out
-    res = run(cmd, ARM, *extra, "--formulation", "opensim3", ok=False)
+    res = run(cmd, ARM, *extra, "--formulation", "opensim5", ok=False)
     assert res.exit_code == 2
-    assert_one_line_error(res, "--formulation", "opensim3")
+    assert_one_line_error(res, "--formulation", "opensim5")
 
 
 # -- curves ----------------------------------------------------------------------------------------
@@ -390,8 +390,13 @@ def test_simulate_reports_the_formulation(tmp_path):
     assert table.metadata["formulation"].startswith("opensim4 (formulation='opensim4' requested")
     assert len(table.labels) == len(thelen.SIM_OUTPUTS_OPENSIM4)
     p = read_osim(ARM, formulation="opensim4")["TRIlong"]
+    # without --initial-state the start is OpenSim's (4.6's computeInitialFiberEquilibrium, at speed 0 here)
+    lm0 = thelen.equilibrium_fiber_length(p, 0.3, 0.27, mtu_speed=0.0, method="opensim")
+    assert table.column("/forceset/TRIlong/fiber_length")[0] == float(lm0)
+    run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
+        "-o", out, "--formulation", "opensim4", "--start", "equilibrium")
     lm0 = thelen.equilibrium_fiber_length(p, 0.3, 0.27)
-    assert table.column("/forceset/TRIlong/fiber_length")[0] == pytest.approx(float(lm0), abs=1e-15)
+    assert read_sto(out).column("/forceset/TRIlong/fiber_length")[0] == pytest.approx(float(lm0), abs=1e-15)
 
 
 def test_simulate_a_model_of_both_formulations(tmp_path):
@@ -567,3 +572,36 @@ def test_simulate_takes_opensim4_excitations_outside_0_1(tmp_path):
               "--mtu-length", "0.3", "--t1", "0.05", "-o", tmp_path / "no.sto", ok=False)
     assert bad.exit_code == 1 and "--excitation must be in [0, 1], got 1.2" in bad.output
     assert not (tmp_path / "no.sto").exists()
+
+
+# -- a 3.x model file: opensim3 by default, every command (docs/trials.md) -----------------------------------
+def _tug(tmp_path, version="30000"):
+    path = tmp_path / f"tug_{version}.osim"
+    path.write_text((DATA / "Tug_of_War.osim").read_text().replace('Version="40000"', f'Version="{version}"'))
+    return path
+
+
+def test_a_3x_model_file_is_opensim3_and_says_why(tmp_path):
+    out = " ".join(run("info", _tug(tmp_path)).output.split())
+    assert "opensim3: Thelen2003Muscle in a Version 30000 file (OpenSim 3.x: every 3.x release writes 30000" in out
+    assert "cannot tell 3.0 from 3.1-3.3" in out and "formulation opensim3.0 follows OpenSim 3.0" in out
+    out = run("info", _tug(tmp_path), "--formulation", "opensim3.0").output
+    assert "opensim3.0: formulation='opensim3.0' requested (the default for a Thelen2003Muscle in a Version 30000" in out
+    assert "opensim4: Thelen2003Muscle in a Version 30513 file" in run("info", _tug(tmp_path, "30513")).output
+    assert "opensim3: Thelen2003Muscle in a Version 30512 file" in run("info", _tug(tmp_path, "30512")).output
+
+
+def test_equilibrium_opensim_takes_3x_muscles(tmp_path):
+    out = run("equilibrium", _tug(tmp_path), "--activation", "0.5", "--mtu-length", "0.31", "--method", "opensim").output
+    assert out.startswith("OpenSim 3.x's initial fiber equilibrium") and "opensim3" in out
+    p = read_osim(_tug(tmp_path))["muscle1"]
+    assert f"{float(thelen.equilibrium_fiber_length(p, 0.5, 0.31, 0.0, method='opensim')):.9f}" in out
+
+
+def test_simulate_a_3x_model_starts_as_3x_did(tmp_path):
+    out = tmp_path / "o.sto"
+    run("simulate", _tug(tmp_path), "--excitation", "0", "--mtu-length", "0.31", "--t1", "0.01", "-o", out, "-q")
+    table = read_sto(out)
+    assert table.metadata["formulation"].startswith("opensim3 (Thelen2003Muscle in a Version 30000 file")
+    assert table.column("/forceset/muscle1/activation")[0] == 0.01  # the excitation 0 clamped and written back
+    assert "clamped to [minimum_activation, 1]" in table.metadata["initial_state"]
