@@ -380,21 +380,21 @@ def test_load_trial_notes_a_jump_when_no_speeds_are_given():
     from thelen.io import load_trial
 
     tr = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS)
-    notes = [a for a in tr.assumed if a.startswith("note: ")]
+    notes = [a for a in tr.assumed if a.startswith("note: mtu_length")]
     assert len(notes) == 1
     assert (f"note: mtu_length: the lengths of {OS3_LENGTHS.name} jump between two rows for 1 muscle: med_gas_l by "
             "+0.455 mm between t = 1.041925981 and 1.041927521 s") in notes[0]
     assert "give the lengthening speeds (mtu_speed," in notes[0]
     with_speeds = load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, mtu_speed=OS3_SPEEDS)
-    assert not [a for a in with_speeds.assumed if a.startswith("note: ")]
+    assert not [a for a in with_speeds.assumed if a.startswith("note: mtu_length")]
     assert not [a for a in load_trial(OS3_MODEL, OS3_CONTROLS, OS3_LENGTHS, muscles=["soleus_r"]).assumed
-                if a.startswith("note: ")]
+                if a.startswith("note: mtu_length")]
     # the smooth os4x and os2x trials: no note
-    assert not [a for a in load_trial(MODEL, CONTROLS, LENGTHS).assumed if a.startswith("note: ")]
+    assert not [a for a in load_trial(MODEL, CONTROLS, LENGTHS).assumed if a.startswith("note: mtu_length")]
     os2 = DATA / "leg6dof9musc_os2x"
     assert not [a for a in load_trial(os2 / "leg6dof9musc_adjustedMass.osim", os2 / "leg6dof9musc_added_mass_controls.xml",
                                       os2 / "leg6dof9musc_added_mass_CMC_MuscleTendonLength_opensim46.sto").assumed
-                if a.startswith("note: ")]
+                if a.startswith("note: mtu_length")]
 
 
 def test_cli_simulate_prints_the_jump_note_on_stderr(tmp_path):

@@ -286,7 +286,8 @@ def standard():
 
 def test_standard_model_is_read_as_opensim3(standard):
     model, _ = standard
-    assert {model.formulations[m][0] for m in ("muscle1", "muscle2")} == {"opensim3"}
+    assert {model.formulation[m][0] for m in ("muscle1", "muscle2")} == {"opensim3"}
+    assert "cannot tell" in model.formulation["muscle1"][1]
 
 
 def test_opensim30_reproduces_the_standard(standard):
