@@ -1,13 +1,16 @@
 """thelen.jax: a differentiable JAX twin of the model (the ``jax`` extra).
 
 ``evaluate``, ``derivatives``, ``equilibrium_fiber_length`` and ``simulate``
-for both formulations, as pure JAX functions with the names, arguments and
+for every formulation (``"opensim2"``, ``"opensim3"``, ``"opensim3.0"``,
+``"opensim4"``), as pure JAX functions with the names, arguments and
 result fields of the NumPy/Rust API (``thelen.evaluate`` ...): they work
 under ``jax.jit``, ``jax.vmap``, ``jax.grad``, ``jax.jacfwd`` over
 parameters, states, initial states and input values. Parameters are the
 pytrees :class:`MuscleParams` / :class:`MuscleParams4` (NamedTuples of the
-same fields); :func:`as_jax` converts a ``thelen.MuscleParams`` and
-``.to_numpy()`` converts back. Results are dicts of arrays (pytrees) in the
+same fields; :class:`MuscleParams3` and :class:`MuscleParams30`, OpenSim
+3.x's, are MuscleParams4 with their own activation rule, see
+``thelen.jax.opensim3``); :func:`as_jax` converts a ``thelen.MuscleParams``
+and ``.to_numpy()`` converts back. Results are dicts of arrays (pytrees) in the
 order of ``thelen.OUTPUTS`` / ``OUTPUTS_OPENSIM4``.
 
 float64 is required and not switched on behind your back: see
@@ -43,12 +46,15 @@ import numpy as np
 
 from . import _checks, equilibrium as _equilibrium, opensim2, opensim4
 from ._checks import Float64Error
-from ._params import MuscleParams, MuscleParams4, as_jax
+from ._formulations import MODULES as _MODULE
+from ._params import MuscleParams, MuscleParams3, MuscleParams4, MuscleParams30, as_jax
 from .signal import Signal
 
 __all__ = [
     "MuscleParams",
     "MuscleParams4",
+    "MuscleParams3",
+    "MuscleParams30",
     "as_jax",
     "evaluate",
     "derivatives",
@@ -65,7 +71,6 @@ __all__ = [
 
 OUTPUTS = opensim2.OUTPUTS
 OUTPUTS_OPENSIM4 = opensim4.OUTPUTS
-_MODULE = {"opensim2": opensim2, "opensim4": opensim4}
 
 
 def _np(x):

@@ -1,12 +1,18 @@
 """Muscle parameters as JAX pytrees, one NamedTuple per formulation.
 
-``thelen.MuscleParams`` / ``thelen.MuscleParams4`` validate their fields with
+``thelen.MuscleParams`` / ``thelen.MuscleParams4`` (and its OpenSim 3.x
+variants ``MuscleParams3``, ``MuscleParams30``) validate their fields with
 NumPy and keep read-only arrays, so they cannot carry tracers. The JAX twin
-has its own two classes, NamedTuples of the same fields in the core's order
+has its own classes, NamedTuples of the same fields in the core's order
 (``thelen.FIELDS`` / ``thelen.FIELDS_OPENSIM4``): a NamedTuple is a pytree
 out of the box, so ``jax.jit``, ``jax.vmap``, ``jax.grad`` and ``jax.jacfwd``
 see every field as a leaf. Convert both ways with :func:`as_jax` and
 :meth:`MuscleParams.to_numpy` (which validates, as the NumPy classes do).
+As in ``thelen.params``, :class:`MuscleParams3` (``"opensim3"``) and
+:class:`MuscleParams30` (``"opensim3.0"``) are subclasses of
+:class:`MuscleParams4` with its fields: ``isinstance(p, MuscleParams4)``
+means "the opensim4 family" (one fiber, one equilibrium), and the
+activation rule follows ``p.formulation``.
 The JAX classes do not validate (a field may be a tracer); build them from a
 validated ``thelen.MuscleParams`` when the values come from a user.
 """
@@ -20,7 +26,7 @@ import numpy as np
 
 from .. import params as _np_params
 
-__all__ = ["MuscleParams", "MuscleParams4", "as_jax", "formulation_of"]
+__all__ = ["MuscleParams", "MuscleParams4", "MuscleParams3", "MuscleParams30", "as_jax", "formulation_of"]
 
 
 class MuscleParams(NamedTuple):
@@ -76,14 +82,36 @@ class MuscleParams4(NamedTuple):
         return "opensim4"
 
     def to_numpy(self) -> _np_params.MuscleParams4:
-        """The validated ``thelen.MuscleParams4`` of the same values (ValueError naming a bad field)."""
-        return _np_params.MuscleParams4(**{k: np.asarray(v, dtype=float) for k, v in self._asdict().items()})
+        """The validated ``thelen.MuscleParams4`` (``MuscleParams3``, ``MuscleParams30``) of the same values
+        (ValueError naming a bad field)."""
+        cls = _np_params.FORMULATIONS[self.formulation]
+        return cls(**{k: np.asarray(v, dtype=float) for k, v in self._asdict().items()})  # type: ignore[return-value]
+
+
+class MuscleParams3(MuscleParams4):
+    """The ``"opensim3"`` parameters (OpenSim 3.1-3.3, docs/opensim3.md) as a pytree: opensim4's fields."""
+
+    __slots__ = ()
+
+    @property
+    def formulation(self) -> str:
+        return "opensim3"
+
+
+class MuscleParams30(MuscleParams4):
+    """The ``"opensim3.0"`` parameters (OpenSim 3.0, docs/opensim3.md) as a pytree: opensim4's fields."""
+
+    __slots__ = ()
+
+    @property
+    def formulation(self) -> str:
+        return "opensim3.0"
 
 
 assert MuscleParams._fields == _np_params.FIELDS
 assert MuscleParams4._fields == _np_params.FIELDS_OPENSIM4
 
-_JAX_CLASS = {"opensim2": MuscleParams, "opensim4": MuscleParams4}
+_JAX_CLASS = {"opensim2": MuscleParams, "opensim3": MuscleParams3, "opensim3.0": MuscleParams30, "opensim4": MuscleParams4}
 
 
 def as_jax(params: Any) -> MuscleParams | MuscleParams4:
@@ -97,7 +125,8 @@ def as_jax(params: Any) -> MuscleParams | MuscleParams4:
     if isinstance(params, dict):
         return as_jax(_np_params.MuscleParams.from_dict(params))
     raise TypeError(
-        "params must be a thelen.jax.MuscleParams / MuscleParams4 or a thelen.MuscleParams / MuscleParams4, "
+        "params must be a thelen.jax.MuscleParams / MuscleParams4 / MuscleParams3 / MuscleParams30 or a "
+        "thelen.MuscleParams / MuscleParams4 / MuscleParams3 / MuscleParams30, "
         f"got {type(params).__name__}"
     )
 

@@ -3,7 +3,9 @@
 The rule is the core's (``crates/thelen/src/equilibrium.rs``,
 ``crates/thelen/src/opensim4/equilibrium.rs``; docs/model.md §8): the root of
 the isometric residual r(l) (``opensim2.isometric_residual`` /
-``opensim4.isometric_residual``) that is the stable equilibrium in whose basin
+``opensim4.isometric_residual``; ``"opensim3"`` and ``"opensim3.0"``, whose
+fiber is opensim4's, take opensim4's: their params are ``MuscleParams4``
+subclasses) that is the stable equilibrium in whose basin
 the optimal fiber length lies. With x0 = clamp(l_o, lo, hi):
 
 * r(x0) <= 0: the root in [lo, x0] (r is strictly decreasing there, so it is

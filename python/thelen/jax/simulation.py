@@ -71,6 +71,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, kinks, opensim2, opensim4
+from ._formulations import module_of
 from ._params import MuscleParams4, as_jax
 from .equilibrium import equilibrium_fiber_length
 from .signal import Signal, as_signal
@@ -147,7 +148,7 @@ _RESULT_TEXT = _result_texts()
 
 def _simulate_one(p, t, exc: Signal, mtu: Signal, a0, l0, rtol, atol, solver, max_steps, mode, jumps, checkpoints):
     """One muscle: states at t and every quantity there (a dict), plus the solver's statistics."""
-    module = opensim4 if isinstance(p, MuscleParams4) else opensim2
+    module = module_of(p)  # the activation rule is the formulation's (opensim3, opensim3.0: thelen.jax.opensim3)
     exc, mtu = exc.prepared(), mtu.prepared()  # the pieces' coefficients once, not at every stage
 
     def rhs(time, y, side):
@@ -220,7 +221,7 @@ def simulate(
 ) -> SimulationResult:
     """Simulate one muscle or N muscles (as ``thelen.simulate``; the muscles are ``jax.vmap``-ed).
 
-    ``params``: ``thelen.MuscleParams``/``MuscleParams4`` or their JAX pytrees; ``excitation``,
+    ``params``: ``thelen.MuscleParams``/``MuscleParams4``/``MuscleParams3``/``MuscleParams30`` or their JAX pytrees; ``excitation``,
     ``mtu_length``: ``thelen.Signal``, ``thelen.jax.Signal`` (values may be traced), constants, or
     samples on ``t``; ``initial_activation``: default the excitation at t[0];
     ``initial_fiber_length``: default the equilibrium (differentiable, ``thelen.jax.equilibrium``).
