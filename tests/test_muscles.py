@@ -11,22 +11,24 @@ import thelen
 
 KW = dict(max_isometric_force=[3549.0, 1500.0, 800.0], optimal_fiber_length=[0.05, 0.1, 0.08],
           tendon_slack_length=[0.25, 0.2, 0.1], pennation_angle_at_optimal=[0.43633231, 0.1, 0.0])
-SETS = {"opensim2": thelen.MuscleParams(**KW), "opensim4": thelen.MuscleParams4(**KW)}
+SETS = {"opensim2": thelen.MuscleParams(**KW), "opensim4": thelen.MuscleParams4(**KW), "opensim3": thelen.MuscleParams3(**KW),
+        "opensim3.0": thelen.MuscleParams30(**KW)}
+ALL = ["opensim2", "opensim4", "opensim3", "opensim3.0"]
 LMT0 = np.array([0.30, 0.30, 0.18])
 
 
-def inputs(k=200, dt=1e-3):
+def inputs(k=200, dt=1e-3, low=0.05):
     """Knot times, lengths (3, K+1) and excitations held on each step (3, K)."""
     t = np.arange(k + 1) * dt
     lmt = LMT0[:, None] + 0.01 * np.sin(2 * np.pi * 3 * t + np.array([0.0, 1.0, 2.0])[:, None])
-    u = np.where((t[:-1] > 0.05) & (t[:-1] < 0.12), 0.9, 0.05) * np.ones((3, 1))
+    u = np.where((t[:-1] > 0.05) & (t[:-1] < 0.12), 0.9, low) * np.ones((3, 1))
     return t, lmt, u
 
 
-@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+@pytest.mark.parametrize("formulation", ALL)
 def test_steps_equal_simulate_on_the_same_piecewise_linear_inputs(formulation):
     p = SETS[formulation]
-    t, lmt, u = inputs()
+    t, lmt, u = inputs(low=0.0 if formulation.startswith("opensim3") else 0.05)  # 3.x: below a_min, where the rules differ
     dt = t[1] - t[0]
     m = thelen.Muscles(p, activation=0.05, mtu_length=lmt[:, 0], rtol=1e-10, outputs=["tendon_force", "fiber_length"])
     l0 = m.fiber_length
@@ -60,7 +62,7 @@ def test_outputs_into_out_without_allocation():
         one.step(1e-3, 0.5, LMT0, 0.0, out=np.empty(4))
 
 
-@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+@pytest.mark.parametrize("formulation", ALL)
 def test_copy_and_pickle_continue_exactly(formulation):
     m = thelen.Muscles(SETS[formulation], activation=0.2, mtu_length=LMT0)
     for _ in range(10):
@@ -70,6 +72,25 @@ def test_copy_and_pickle_continue_exactly(formulation):
     for x in a[1:]:
         np.testing.assert_array_equal(x, a[0])
     assert q.time == m.time and np.array_equal(q.fiber_length, m.fiber_length)
+
+
+def test_opensim3_steps_are_opensim4_at_the_clamped_excitation():
+    """The stepper's "opensim3" at u is its "opensim4" at clamp(u, a_min, 1), bit for bit (the
+    3.1-3.3 ODE is 4.x's at the clamped excitation, docs/opensim3.md), and "opensim3.0" differs."""
+    t, lmt, u = inputs(k=60, low=0.0)
+    u = u + np.array([[0.0], [0.5], [-0.2]])  # above 1, below 0
+    dt = t[1] - t[0]
+    m3 = thelen.Muscles(SETS["opensim3"], activation=0.05, mtu_length=lmt[:, 0], outputs=["tendon_force", "activation"])
+    m4 = thelen.Muscles(SETS["opensim4"], activation=0.05, mtu_length=lmt[:, 0], outputs=["tendon_force", "activation"])
+    m30 = thelen.Muscles(SETS["opensim3.0"], activation=0.05, mtu_length=lmt[:, 0], outputs=["tendon_force", "activation"])
+    assert m3.formulation == "opensim3" and m30.formulation == "opensim3.0"
+    for k in range(t.size - 1):
+        speed = (lmt[:, k + 1] - lmt[:, k]) / dt
+        g3 = m3.step(dt, u[:, k], lmt[:, k], speed)
+        g4 = m4.step(dt, np.clip(u[:, k], 0.01, 1.0), lmt[:, k], speed)
+        g30 = m30.step(dt, u[:, k], lmt[:, k], speed)
+        assert np.array_equal(g3, g4), k
+    assert m3.activation.min() >= 0.01 and not np.array_equal(g30, g3)
 
 
 def test_reset_returns_to_the_equilibrium():
@@ -97,7 +118,7 @@ def test_one_muscle_and_scalars():
     assert np.isfinite(f[0])
 
 
-@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+@pytest.mark.parametrize("formulation", ALL)
 def test_mtu_speed_defaults_to_zero(formulation):
     """``step(dt, excitation, mtu_length)``: the length held over the step, as ``mtu_speed=0``."""
     m = thelen.Muscles(SETS[formulation], activation=0.05, mtu_length=LMT0, outputs=["tendon_force", "fiber_length"])
@@ -170,7 +191,7 @@ def _tiled(p, reps):
     return type(p)(**{f: np.tile(np.broadcast_to(np.asarray(v, dtype=float), (n,)), reps) for f, v in p._values.items()})
 
 
-@pytest.mark.parametrize("formulation", ["opensim2", "opensim4"])
+@pytest.mark.parametrize("formulation", ALL)
 def test_a_muscle_steps_to_the_same_bits_alone_in_any_batch_and_on_any_thread(formulation):
     """Each muscle's numbers depend on its own inputs only: stepped alone, in a set of
     12 (on 1 or 2 threads) or of 300 (the threaded default beyond 256), the same bits."""

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from . import _core
 from ._broadcast import as_params, check_threads, column, param_columns
 from .simulation import SIM_OUTPUTS_OF, check_options, equilibrium_fiber_length
+from .params import OPENSIM4_FAMILY
 
 __all__ = ["Muscles"]
 
@@ -55,15 +56,17 @@ class _Options(TypedDict):
 
 
 class Muscles:
-    """N muscles of one formulation (a ``MuscleParams`` or ``MuscleParams4``
-    of scalars: one muscle; of (N,) arrays: N), their states and the time.
+    """N muscles of one formulation (a ``MuscleParams``, ``MuscleParams4``,
+    ``MuscleParams3`` or ``MuscleParams30`` of scalars: one muscle; of (N,)
+    arrays: N), their states and the time.
 
     Parameters
     ----------
-    params : MuscleParams or MuscleParams4
+    params : MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30
     activation : float or (N,), optional
         The initial activation (default 0.01, OpenSim 4.x's default
-        activation; for opensim4 at least ``minimum_activation``).
+        activation; for opensim4, opensim3 and opensim3.0 at least
+        ``minimum_activation``).
     fiber_length : float or (N,), optional
         The initial fiber length, m. Default: the isometric equilibrium at
         ``activation`` and ``mtu_length`` (which must then be given).
@@ -137,7 +140,7 @@ class Muscles:
         self._mtu_length = mtu_length
         if activation is None:
             activation = DEFAULT_ACTIVATION
-            if params.formulation == "opensim4":
+            if params.formulation in OPENSIM4_FAMILY:
                 activation = np.maximum(DEFAULT_ACTIVATION, params._values["minimum_activation"])
         self._activation0 = activation
         self._time0 = float(time)
