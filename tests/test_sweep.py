@@ -97,6 +97,26 @@ def test_dict_of_arrays_and_opensim4(scenario):
     assert ds.attrs["formulation"] == "opensim4" and bool(ds.success.all())
 
 
+@pytest.mark.parametrize("cls", [thelen.MuscleParams3, thelen.MuscleParams30])
+def test_opensim3_sets(cls, tmp_path):
+    """A sweep over OpenSim 3.x's formulations (an excitation at 0, where their rules differ from
+    4.x's): each set is its simulation alone, bit for bit; the formulation is recorded, and a store of
+    the same values under another formulation is another sweep."""
+    base = cls(tendon_slack_length=0.25, optimal_fiber_length=0.05, pennation_angle_at_optimal=0.4)
+    p = sampling.uniform(base, {"optimal_fiber_length": "±10%", "activation_time_constant": "±20%"}, 5, rng=3)
+    sc = thelen.Scenario(T, thelen.Signal.steps([0.0, 0.1, 0.2, 0.3], [0.0, 0.0, 1.2, 0.0]), MTU, rtol=1e-7)
+    ds = thelen.sweep(p, sc, outputs=["activation", "tendon_force"], chunk=2, store=tmp_path / "s.zarr")
+    assert ds.attrs["formulation"] == base.formulation and bool(ds.success.all())
+    for i in (0, 4):
+        r = thelen.simulate(p[i], T, sc.excitation, MTU, rtol=1e-7)
+        assert np.array_equal(ds.activation.values[i], r.activation) and np.array_equal(ds.tendon_force.values[i], r.tendon_force)
+    four = thelen.simulate(thelen.MuscleParams4(**p[0].as_dict()), T, sc.excitation, MTU, rtol=1e-7)
+    assert not np.array_equal(four.activation, ds.activation.values[0])
+    other = thelen.MuscleParams4(**{k: p._values[k] for k in p.FIELDS})
+    with pytest.raises(thelen.SweepError, match="recorded parameters differ"):
+        thelen.sweep(other, sc, outputs=["activation", "tendon_force"], chunk=2, store=tmp_path / "s.zarr")
+
+
 def test_a_dataframe_of_parameters(sets, scenario, reference):
     pd = pytest.importorskip("pandas", reason="pandas (the pandas extra) is not installed")
     table = pd.DataFrame({k: np.asarray(getattr(sets, k)) for k in ("max_isometric_force", "optimal_fiber_length",

@@ -1,7 +1,7 @@
 """Parameter sets for sweeps: random samples of named fields around a base muscle.
 
-Each sampler takes one muscle (``MuscleParams`` or ``MuscleParams4`` of
-scalar fields), a ``spread`` mapping field names to how far each varies,
+Each sampler takes one muscle (``MuscleParams``, ``MuscleParams4``,
+``MuscleParams3`` or ``MuscleParams30`` of scalar fields), a ``spread`` mapping field names to how far each varies,
 the number of sets ``n`` and ``rng`` (an int, a ``numpy.random.Generator``
 or None for fresh entropy), and returns a parameter set of the same class
 with fields of shape (n,): the varied fields sampled, every other field the
@@ -94,7 +94,7 @@ def parse_spread(name: str, spec: Any) -> tuple[str, float, float]:
 
 def _base(base: Any) -> BaseParams:
     if not isinstance(base, BaseParams):
-        raise _bad("base", f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {type(base).__name__}")
+        raise _bad("base", f"base: expected a MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30 of one muscle, got {type(base).__name__}")
     if base.shape != ():
         raise _bad("base", f"base: expected one muscle (scalar fields), got fields of shape {base.shape}")
     return base

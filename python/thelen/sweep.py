@@ -101,11 +101,12 @@ def sweep(
 
     Parameters
     ----------
-    params : MuscleParams / MuscleParams4 of N sets, a dict of arrays, or a pandas DataFrame
+    params : MuscleParams / MuscleParams4 / MuscleParams3 / MuscleParams30 of N sets, a dict of arrays, or a pandas DataFrame
         The parameter sets (``thelen.sampling`` makes them). A dict or a
         DataFrame names fields of ``base`` (default ``MuscleParams()``,
-        opensim2; give a ``MuscleParams4`` for opensim4); the other fields
-        are ``base``'s.
+        opensim2; give a ``MuscleParams4`` for opensim4, a ``MuscleParams3``
+        or ``MuscleParams30`` for OpenSim 3.x's); the other fields are
+        ``base``'s.
     scenario : Scenario
         Output times, signals, initial state and tolerances.
     outputs : sequence of str, optional

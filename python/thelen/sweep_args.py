@@ -37,11 +37,11 @@ def _as_sets(params: Any, base: BaseParams | None) -> BaseParams:
         if base is None:
             base = MuscleParams()
         if not isinstance(base, BaseParams) or base.shape != ():
-            raise _bad("base", f"base: expected a MuscleParams or MuscleParams4 of one muscle, got {base!r}")
+            raise _bad("base", f"base: expected a MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30 of one muscle, got {base!r}")
         if hasattr(params, "to_dict") and hasattr(params, "columns"):  # a pandas DataFrame
             params = {str(c): np.asarray(params[c].to_numpy(), dtype=np.float64) for c in params.columns}
         if not isinstance(params, Mapping):
-            raise _bad("params", f"params: expected a MuscleParams / MuscleParams4 of N sets, a dict of arrays or a DataFrame, "
+            raise _bad("params", f"params: expected a MuscleParams / MuscleParams4 / MuscleParams3 / MuscleParams30 of N sets, a dict of arrays or a DataFrame, "
                              f"got {type(params).__name__}")
         type(base)._unknown(params)
         p = base.replace(**dict(params))
