@@ -14,7 +14,7 @@ pytest.importorskip("matplotlib")
 import thelen
 from thelen.cli import demo_inputs
 from thelen.io import read_osim
-from thelen.plot import plot_curves, plot_simulation
+from thelen.plot import curve_params, plot_curves, plot_simulation
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -99,7 +99,7 @@ def test_plot_curves_overlay_of_both_formulations(tmp_path):
     assert labels == ["opensim2, a = 1", "opensim2, a = 0.5", "opensim4, a = 1", "opensim4, a = 0.5"]
     styles = {line.get_linestyle() for line in ax_a.get_lines()}
     assert styles == {"-", "--"}
-    assert "opensim2 (OpenSim 2.x) vs opensim4 (OpenSim 3.x/4.x)" in fig._suptitle.get_text()
+    assert "opensim2 (OpenSim 2.x) vs opensim4 (OpenSim 4.x)" in fig._suptitle.get_text()
     # the two tendon curves differ (2.x's offset and rounded constants)
     y2, y4 = ax_t.get_lines()[0].get_ydata(), ax_t.get_lines()[2].get_ydata()
     assert y2[0] > 0 and y4[0] == 0
@@ -110,6 +110,29 @@ def test_plot_curves_overlay_of_both_formulations(tmp_path):
         plot_curves([thelen.MuscleParams(), thelen.MuscleParams4()], labels=["one"])
     with pytest.raises(ValueError, match="1 to 3"):
         plot_curves([thelen.MuscleParams()] * 4)
+
+
+def test_plot_curves_of_opensim3_params(tmp_path):
+    """OpenSim 3.x's formulations: opensim4's curves (only the activation dynamics differ), their
+    own labels, their defaults named; curve_params gives their defaults; a 3.0 result plots."""
+    four = plot_curves(thelen.MuscleParams4(), activations=(1.0, 0.5))
+    for cls, label in [(thelen.MuscleParams3, "opensim3 (OpenSim 3.1-3.3)"), (thelen.MuscleParams30, "opensim3.0 (OpenSim 3.0)")]:
+        fig = plot_curves(cls(), tmp_path / "c.png", activations=(1.0, 0.5))
+        assert label in fig._suptitle.get_text() and "defaults" in fig._suptitle.get_text()
+        assert "fv_linear_extrap_threshold" in fig._supxlabel.get_text()
+        for ax, ax4 in zip(fig.get_axes(), four.get_axes()):
+            for line, line4 in zip(ax.get_lines(), ax4.get_lines()):
+                assert np.array_equal(line.get_xdata(), line4.get_xdata()) and np.array_equal(line.get_ydata(), line4.get_ydata())
+        sets, title = curve_params(formulation=cls.FORMULATION)
+        assert sets == [cls()] and title is None
+    fig = plot_curves([thelen.MuscleParams3(), thelen.MuscleParams30(flen=1.8)])
+    assert "opensim3 (OpenSim 3.1-3.3) vs opensim3.0 (OpenSim 3.0)" in fig._suptitle.get_text()
+    p = thelen.MuscleParams30(max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,
+                              pennation_angle_at_optimal=0.4363)
+    t = np.linspace(0, 0.2, 41)
+    r = thelen.simulate(p, t, thelen.Signal.steps([0, 0.1, 0.2], [0.0, 0.0, 0.8]), 0.3)
+    fig = plot_simulation(r, ["soleus30"], path=tmp_path / "s.png")
+    assert np.allclose(fig.get_axes()[2].get_lines()[0].get_ydata(), r.tendon_force)
 
 
 def test_plot_simulation_of_an_opensim4_result():

@@ -2,10 +2,12 @@
 
 * :func:`plot_curves`: the four normalized curves (active and passive
   force-length, force-velocity, tendon force-strain) of one muscle of
-  either formulation (:class:`~thelen.MuscleParams` for ``"opensim2"``,
-  :class:`~thelen.MuscleParams4` for ``"opensim4"``), or of several
-  overlaid (``plot_curves([MuscleParams(), MuscleParams4()])`` shows how
-  the two formulations differ).
+  any formulation (:class:`~thelen.MuscleParams` for ``"opensim2"``,
+  :class:`~thelen.MuscleParams4` for ``"opensim4"``, and OpenSim 3.x's
+  :class:`~thelen.MuscleParams3` / :class:`~thelen.MuscleParams30`, whose
+  curves are opensim4's: only their activation dynamics differ), or of
+  several overlaid (``plot_curves([MuscleParams(), MuscleParams4()])``
+  shows how the two families differ).
 * :func:`curve_params`: the parameter sets (and a title) to draw for a
   model's muscle, or a formulation's defaults, read as one or both
   formulations (what ``thelen curves`` draws).
@@ -39,7 +41,10 @@ CURVE_FIELDS: tuple[str, ...] = ("kshape_active", "fmax_muscle_strain", "kshape_
 #: Curve constants of a MuscleParams4.
 CURVE_FIELDS_OPENSIM4: tuple[str, ...] = CURVE_FIELDS + ("fv_linear_extrap_threshold",)
 
-_LABEL = {"opensim2": "opensim2 (OpenSim 2.x)", "opensim4": "opensim4 (OpenSim 3.x/4.x)"}  # in titles
+_LABEL = {"opensim2": "opensim2 (OpenSim 2.x)", "opensim3": "opensim3 (OpenSim 3.1-3.3)", "opensim3.0": "opensim3.0 (OpenSim 3.0)",
+          "opensim4": "opensim4 (OpenSim 4.x)"}  # in titles
+_DEFAULTS_OF = {"opensim2": "OpenSim 2.x's defaults", "opensim3": "OpenSim 3.x's defaults", "opensim3.0": "OpenSim 3.0's defaults",
+                "opensim4": "OpenSim 4.6's defaults"}
 _COLORS = {  # per overlaid parameter set: a colour family (one shade per activation) and a line style
     0: (["#1f4e9c", "#3d8fd1", "#8cc3ef", "#b5d8f5", "#d9ecfa"], "#c0392b", "#27ae60", "-"),
     1: (["#b34700", "#e67e22", "#f5b041", "#f8c471", "#fad7a0"], "#7d3c98", "#b7950b", "--"),
@@ -49,7 +54,9 @@ _COLORS = {  # per overlaid parameter set: a colour family (one shade per activa
 
 def curve_fields(params: Any) -> tuple[str, ...]:
     """The fields that shape the normalized curves of ``params``' formulation."""
-    return CURVE_FIELDS_OPENSIM4 if params.formulation == "opensim4" else CURVE_FIELDS
+    from .params import OPENSIM4_FAMILY
+
+    return CURVE_FIELDS_OPENSIM4 if params.formulation in OPENSIM4_FAMILY else CURVE_FIELDS
 
 
 #: How curve_params names its arguments in messages (the command line passes its option names instead).
@@ -125,7 +132,7 @@ def _save(fig, path: str | os.PathLike | None, fmt: str | None = None) -> None:
 
 # -- the curves of each formulation ------------------------------------------------------------
 # opensim2: the functions of thelen.curves (the forward force-velocity curve F_V).
-# opensim4: the Rust core's own model, through thelen.evaluate at states chosen so that each
+# opensim4 (and opensim3, opensim3.0: the same curves): the Rust core's own model, through thelen.evaluate at states chosen so that each
 # output is the curve (pennation 0, so that the fiber has no minimum length; the fiber at its
 # optimal length for the force-velocity and tendon panels).
 def _eval4(p, activation, norm_fiber_length, tendon_strain):
@@ -204,8 +211,9 @@ def plot_curves(
     ``(0.25 + 0.75 a) vmax l0``); (d) tendon force ``F^T/F0`` against the
     tendon strain.
 
-    ``params``: a single-muscle :class:`~thelen.MuscleParams` or
-    :class:`~thelen.MuscleParams4` (default: ``MuscleParams()``), or a
+    ``params``: a single-muscle :class:`~thelen.MuscleParams`,
+    :class:`~thelen.MuscleParams4`, :class:`~thelen.MuscleParams3` or
+    :class:`~thelen.MuscleParams30` (default: ``MuscleParams()``), or a
     sequence of up to 3 of them, overlaid (solid, dashed, dotted; each in
     its own colours), labelled by ``labels`` (default: their formulations).
     Only the curve constants matter (:func:`curve_fields`). opensim2's
@@ -224,7 +232,8 @@ def plot_curves(
         raise ValueError(f"plot_curves: give 1 to {len(_COLORS)} parameter sets, got {len(sets)}")
     for p in sets:
         if not isinstance(p, BaseParams) or p.shape != ():
-            raise ValueError("plot_curves: params must be a single-muscle MuscleParams or MuscleParams4 (or a list of them)")
+            raise ValueError("plot_curves: params must be a single-muscle MuscleParams, MuscleParams4, MuscleParams3 or "
+                             "MuscleParams30 (or a list of them)")
     default_labels = labels is None
     if labels is None:
         labels = [p.formulation for p in sets]
@@ -307,7 +316,7 @@ def plot_curves(
         auto = "Thelen 2003 normalized curves: " + " vs ".join(shown)
     else:
         p = sets[0]
-        which = {"opensim2": "OpenSim 2.x's defaults", "opensim4": "OpenSim 4.6's defaults"}[p.formulation]
+        which = _DEFAULTS_OF[p.formulation]
         auto = f"Thelen 2003 normalized curves, {shown[0]}" + (f", {which}" if defaults_of(p) else "")
     fig.suptitle(title or auto, fontsize=13)
     consts = "\n".join(
