@@ -85,6 +85,33 @@ def test_method_opensim_with_speeds_and_its_notes():
     assert short.notes[0].endswith(".")
 
 
+def _as_formulation(m, cls):
+    """The model ``m`` with every muscle's values as ``cls`` (OpenSim 3.x's formulations)."""
+    from thelen.io.osim import OsimModel
+
+    muscles = {n: cls(**p.as_dict()) for n, p in m.muscles.items()}
+    return OsimModel(m.path, m.name, m.version, muscles, m.muscle_types, m.skipped, m.unused, m.assumed, m.inherited)
+
+
+@pytest.mark.parametrize("cls", [thelen.MuscleParams3, thelen.MuscleParams30])
+def test_method_opensim_of_opensim3_muscles(cls):
+    """opensim3 and opensim3.0 muscles take method="opensim" (OpenSim 3.x's initialisation): the
+    values of thelen.equilibrium_fiber_length, 3.x's warnings as notes; opensim2 muscles are refused."""
+    m = _as_formulation(read_osim(MODEL_4X), cls)
+    r = equilibrium_table(m, 0.2, LENGTHS_4X, method="opensim", mtu_speed=SPEEDS_4X, muscles=["tib_ant_r"])
+    lt, st = read_sto(LENGTHS_4X), read_sto(SPEEDS_4X)
+    want = thelen.equilibrium_fiber_length(m["tib_ant_r"], 0.2, lt.column("tib_ant_r"), st.column("tib_ant_r"), method="opensim")
+    assert np.array_equal(r.fiber_length[0], want) and r.formulations == {"tib_ant_r": cls.FORMULATION}
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        short = equilibrium_table(m, 0.2, 0.2, method="opensim", muscles="soleus_r")
+    assert len(short.notes) == 1 and "OpenSim 3.x" in short.notes[0] and short.notes[0].startswith("soleus_r: ")
+    with pytest.raises(ValueError, match="needs opensim3, opensim3.0 or opensim4 muscles; these are opensim2: TRIlong"):
+        equilibrium_table(ARM, 0.5, 0.25, method="opensim", muscles="TRIlong")
+
+
 def test_bad_inputs_are_typed_errors_naming_the_argument():
     with pytest.raises(InputError, match="activation must be in") as e:
         equilibrium_table(ARM, 1.5, 0.25, muscles="TRIlong")

@@ -5,17 +5,21 @@ each muscle of an ``.osim`` model is in equilibrium at one activation, for
 one muscle-tendon length (a value, m) or for a table of them (a column per
 muscle, as OpenSim's MuscleAnalysis writes ``*_Length.sto``; matched by
 name as :func:`thelen.io.load_trial` matches). Each muscle uses its own
-formulation (docs/model.md for opensim2, docs/opensim4.md for opensim4);
-muscles of both formulations are computed as two batches.
+formulation (docs/model.md for opensim2, docs/opensim4.md for opensim4,
+docs/opensim3.md for opensim3 and opensim3.0); muscles of several
+formulations are computed as one batch per formulation.
 
 ``method="exact"`` is the isometric fiber length
-(:func:`thelen.equilibrium_fiber_length`); ``method="opensim"`` (opensim4
-muscles only) is OpenSim 4.6's ``computeInitialFiberEquilibrium``, which
-shares ``mtu_speed`` between fiber and tendon. Where OpenSim would end at
-the minimum fiber length with a warning, the result says so in ``notes``
-(sentences; no Python warning is raised); where OpenSim throws, this raises
-:class:`~thelen.errors.EquilibriumError` naming the muscle, and the table
-and time where there is one.
+(:func:`thelen.equilibrium_fiber_length`); ``method="opensim"`` (opensim4,
+opensim3 and opensim3.0 muscles; not opensim2) is the
+``computeInitialFiberEquilibrium`` of the muscle's OpenSim: 4.6's for
+opensim4, which shares ``mtu_speed`` between fiber and tendon, 3.x's for
+opensim3 and opensim3.0 (docs/opensim3.md). Where OpenSim would end at
+the minimum fiber length with a warning (or, 3.x, give up and set the
+optimal fiber length with a warning), the result says so in ``notes``
+(sentences; no Python warning is raised); where OpenSim throws (4.6), this
+raises :class:`~thelen.errors.EquilibriumError` naming the muscle, and the
+table and time where there is one.
 """
 
 from __future__ import annotations
@@ -131,7 +135,8 @@ def equilibrium_table(
     """The equilibrium fiber length of each muscle (see the module docstring).
 
     ``model``: a ``.osim`` path or an :class:`OsimModel` (``formulation``,
-    ``"opensim2"`` or ``"opensim4"``, reads every muscle of a path as one);
+    ``"opensim2"``, ``"opensim3"``, ``"opensim3.0"`` or ``"opensim4"``, reads
+    every muscle of a path as one);
     ``activation`` in [0, 1]; ``mtu_length``: a value > 0 m, or a table
     (a ``.sto`` path, a StoTable, a DataFrame or DataArray) with a column
     per muscle; ``mtu_speed`` (``method="opensim"`` only, default 0): a
@@ -161,10 +166,11 @@ def equilibrium_table(
         raise ValueError(f"{arg['method']} must be 'exact' or 'opensim', got {method!r}")
     groups = [(f, np.array(idx)) for f, idx in c.by_form.items()]
     if method == "opensim":
-        two = [names[i] for f, idx in groups if f != "opensim4" for i in idx]
+        two = [names[i] for f, idx in groups if f == "opensim2" for i in idx]
         if two:
-            raise ValueError(f"{_setting(arg, 'method', 'opensim')} reproduces OpenSim 4.6's Thelen2003Muscle initialisation "
-                             f"and needs opensim4 muscles; these are opensim2: {', '.join(two)} (read them as opensim4 with "
+            raise ValueError(f"{_setting(arg, 'method', 'opensim')} reproduces the Thelen2003Muscle initialisation of OpenSim "
+                             f"3.x or 4.x and needs opensim3, opensim3.0 or opensim4 muscles; these are opensim2: "
+                             f"{', '.join(two)} (read them as opensim4 with "
                              f"{_setting(arg, 'formulation', 'opensim4')}, or leave them out with {arg['muscles']})")
     elif mtu_speed is not None:
         raise ValueError(f"{arg['mtu_speed']} is used by {_setting(arg, 'method', 'opensim')} only (the exact isometric "
