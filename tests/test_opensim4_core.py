@@ -116,8 +116,9 @@ def test_params_rules_and_no_mixing():
         thelen.MuscleParams4.stack([thelen.MuscleParams4(), thelen.MuscleParams()])
     assert thelen.MuscleParams4() != thelen.MuscleParams()
     assert thelen.params_class("opensim4") is thelen.MuscleParams4
+    assert thelen.params_class("opensim3") is thelen.MuscleParams3 and thelen.params_class("opensim3.0") is thelen.MuscleParams30
     with pytest.raises(ValueError, match="formulation must be one of"):
-        thelen.params_class("opensim3")
+        thelen.params_class("opensim5")
 
 
 def _core_equilibrium(p, a, lmt, vmt):

@@ -13,13 +13,14 @@ from .params import BaseParams, MuscleParams
 
 
 def as_params(params: Any) -> BaseParams:
-    """Parameters from a MuscleParams / MuscleParams4, or a mapping of fields (opensim2)."""
+    """Parameters from a MuscleParams / MuscleParams4 / MuscleParams3 / MuscleParams30, or a mapping of fields (opensim2)."""
     if isinstance(params, BaseParams):
         return params
     if isinstance(params, dict):
         return MuscleParams.from_dict(params)
     raise TypeError(
-        f"params must be a thelen.MuscleParams or thelen.MuscleParams4 (or a dict of MuscleParams fields), got {type(params).__name__}"
+        f"params must be a thelen.MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30 (or a dict of MuscleParams fields), "
+        f"got {type(params).__name__}"
     )
 
 

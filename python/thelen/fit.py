@@ -55,7 +55,7 @@ IDENTIFIABILITY = 1e-8
 
 @dataclass
 class FitResult:
-    """What ``thelen.fit`` found: ``params`` (a MuscleParams / MuscleParams4 with the fitted values),
+    """What ``thelen.fit`` found: ``params`` (of the starting muscle's class, with the fitted values),
     ``values`` and ``standard_errors`` (dicts per free name), ``residuals`` (per measured quantity,
     simulated - measured, unweighted), ``cost_history`` (0.5 sum of weighted squared residuals per
     accepted iteration, the start first), ``status``, ``success``, ``n_simulations`` (simulations
@@ -165,7 +165,8 @@ def fit(
 ) -> FitResult:
     """Fit the ``free`` parameters of one muscle to ``measured`` traces on the output times ``t``.
 
-    ``params``: the starting muscle (MuscleParams or MuscleParams4; its other fields are kept);
+    ``params``: the starting muscle (MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30, whose
+    formulation, activation rule included, the fit simulates; its other fields are kept);
     ``excitation``, ``mtu_length``: as in ``thelen.simulate``; ``measured``: {quantity: values on t}
     (any quantity of ``thelen.SIM_OUTPUTS``/``SIM_OUTPUTS_OPENSIM4``); ``free``: field names, and
     ``"initial_activation"`` / ``"initial_fiber_length"`` to fit the initial state (else it is the

@@ -224,10 +224,11 @@ def evaluate(
 
     Parameters
     ----------
-    params : MuscleParams or MuscleParams4
+    params : MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30
         One muscle, or a set of muscles (fields of shape (N,) broadcast
         against the states); its class picks the formulation and the
-        quantities (``OUTPUTS`` / ``OUTPUTS_OPENSIM4``).
+        quantities (``OUTPUTS`` / ``OUTPUTS_OPENSIM4``, which OpenSim 3.x's
+        formulations report too).
     activation : array_like
         a: in [0, 1] for opensim2; any finite value for opensim4 (the model
         uses clamp(a, a_min, 1)).

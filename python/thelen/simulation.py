@@ -388,7 +388,7 @@ def simulate(
 
     Parameters
     ----------
-    params : MuscleParams or MuscleParams4
+    params : MuscleParams, MuscleParams4, MuscleParams3 or MuscleParams30
         One muscle (scalar fields) or N muscles (fields of shape (N,)).
     t : array_like, shape (T,)
         Output times, s, strictly increasing, inside both signals' spans.
