@@ -1,6 +1,6 @@
 """The model's kinks in a diffrax integration: no accepted step straddles one.
 
-The right-hand side of the muscle (``opensim2.rates`` / ``opensim4.rates``)
+The right-hand side of the muscle (``opensim2.rates`` / ``opensim4.rates`` / ``opensim3.rates``)
 is continuous but only piecewise smooth in the state: its formulas change
 where one of the switching functions g_k (the core's, ``simulate::switches_of``
 in ``crates/thelen/src/simulate.rs`` and ``crates/thelen/src/opensim4/lanes.rs``;

@@ -19,8 +19,8 @@ Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
   accepted step straddles one, to SWITCH_TOL (1e-10) in the switching
   functions' natural units. ``thelen.jax.kinks`` does it with two wrappers
   of diffrax's pieces: the solver freezes each step's branches to the side
-  of every kink its start is on (``opensim2.rates``/``opensim4.rates`` with
-  ``side``), so that every stage of a step, those at its ends included,
+  of every kink its start is on (``opensim2.rates``/``opensim4.rates``/
+  ``opensim3.rates`` with ``side``), so that every stage of a step, those at its ends included,
   evaluates one smooth branch; the step-size controller rejects a step
   that takes a switching function across zero and re-proposes it to end at
   the crossing (secant, then regula falsi), so the next step starts on the
@@ -38,6 +38,15 @@ Discontinuities (a decision, measured in ``tests/test_jax_simulate.py``):
   otherwise leave the step on a frozen branch past its kink: on one of
   bench_jax's 10,000 random muscles at rtol 1e-6 that had cost 0.11 F0).
   The cost of a crossing is about 4 step attempts.
+
+OpenSim 3.x's formulations (``"opensim3"``, ``"opensim3.0"``) integrate
+their own activation rule (``thelen.jax.opensim3``); the clamps of the
+excitation it adds are kinks in time, not in the state, left to the input
+signals' knots and the step-size control as the core leaves them. Measured
+on a 0.3 s soleus scenario with the excitation at 0 for 0.1 s, then above 1
+and below 0 (``tests/test_jax_opensim3.py``), at rtol 1e-10 against the
+core at 1e-12: fiber length 5e-11, activation 3e-10, tendon force 2e-10 to
+6e-10 of its peak, in 560-590 steps (tsit5).
 
 Gradients: reverse mode (``jax.grad``, ``jax.vjp``) by diffrax's recursive
 checkpointing (default, ``mode="reverse"``); forward mode (``jax.jvp``,
