@@ -226,15 +226,15 @@ def test_write_is_atomic_when_formatting_fails(tmp_path, monkeypatch):
     target = tmp_path / "keep.sto"
     target.write_text("previous content\n")
     calls = {"n": 0}
-    real = sto_module._format_row
+    real = sto_module.format_rows
 
-    def failing(row):
+    def failing(rows, sep="\t"):  # the rows are formatted by blocks, after the header is written
         calls["n"] += 1
-        if calls["n"] == 3:
+        if calls["n"] == 1:
             raise RuntimeError("disk full (simulated)")
-        return real(row)
+        return real(rows, sep)
 
-    monkeypatch.setattr(sto_module, "_format_row", failing)
+    monkeypatch.setattr(sto_module, "format_rows", failing)
     t, cols = _random_columns()
     with pytest.raises(RuntimeError, match="simulated"):
         write_sto(target, (t, cols))

@@ -151,6 +151,10 @@ def evaluate_one(
 def natural_cubic(times: _Array, values: _Array, rows: int) -> _Array:
     """The natural cubic splines through (times, values[r]) (values: rows * K, flat): coefficients, rows * (K - 1) * 4, flat."""
 
+def format_rows(values: _Array, cols: int, sep: str) -> bytes:
+    """Rows of ``cols`` values (``values``: rows * cols, flat, row-major) as text: each value
+    ``%.17g`` (Python's ``"%.17g" % v``, byte for byte), joined by ``sep``, each row ended by ``\\n``."""
+
 class Stepper:
     """N muscles of one formulation advanced one step at a time (behind ``thelen.Muscles``)."""
 

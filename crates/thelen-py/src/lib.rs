@@ -12,6 +12,7 @@ use thelen::Formulation;
 
 mod args;
 mod errors;
+mod format;
 mod stepper;
 mod threads;
 
@@ -53,7 +54,7 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Arr<'py> {
     }
 }
 
-fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
+pub(crate) fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
     // SAFETY: a live array, only read while the call runs (see `Arr`)
     unsafe { a.0.as_slice() }
         .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array")))
@@ -429,6 +430,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SIGNIFICANT_REAL", thelen::opensim4::params::SIGNIFICANT_REAL)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(format::format_rows, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_one, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;

@@ -501,8 +501,19 @@ def write_sto(
     return target
 
 
-def _format_row(row: np.ndarray) -> str:
-    return "\t".join(["%.17g" % v for v in row.tolist()])
+def format_rows(rows: np.ndarray, sep: str = "\t") -> bytes:
+    """The text of rows of values: each value as ``%.17g`` (the text of Python's
+    ``"%.17g" % v``, byte for byte: 17 significant digits, reading back bit for bit),
+    joined by ``sep``, each row ended by ``\n``; UTF-8 bytes. Formatted in the Rust core
+    (``thelen._core.format_rows``), in parallel, not row by row in Python."""
+    from .. import _core
+
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    if rows.ndim != 2:
+        raise ValueError(f"format_rows: expected a 2-D array of rows, got shape {rows.shape}")
+    if rows.size == 0:
+        return b""
+    return _core.format_rows(rows.reshape(-1), rows.shape[1], sep)
 
 
 def _naming(exc: OSError, target: Path) -> OSError:
@@ -528,13 +539,12 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = 
     except OSError as exc:
         raise _naming(exc, target) from exc
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write("\n".join(header) + "\n")
+        with os.fdopen(fd, "wb") as f:
+            f.write(("\n".join(header) + "\n").encode("utf-8"))
             total = len(rows)
-            block = max(1, 100_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~0.1 s of formatting each
+            block = max(1, 2_000_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~40 MB of text each
             for start in range(0, total, block):
-                lines = "".join(_format_row(row) + "\n" for row in rows[start : start + block])
-                f.write(lines if sep == "\t" else lines.replace("\t", sep))
+                f.write(format_rows(rows[start : start + block], sep))
                 if progress is not None:
                     progress(min(start + block, total), total)
             f.flush()
