@@ -228,30 +228,36 @@ def test_plot_of_many_muscles_is_a_grid_of_small_panels(tmp_path):
 
     r = _result(20)
     fig = plot_simulation(r, path=tmp_path / "grid.png", reference=STATES)
-    axes = fig.get_axes()
-    assert len(axes) == 3 * 20  # a cell of three panels per muscle
-    titles = [ax.get_title() for ax in axes[::3]]
-    assert titles == r.names
+    # the panels are not Axes (thelen._grid: one LineCollection per trace style); fig.thelen_panels records them
+    assert fig.get_axes() == []
+    panels = fig.thelen_panels
+    assert len(panels) == 3 * 20  # a cell of three panels per muscle
+    titles = [p.title for p in panels[::3]]
+    assert titles == r.names and [p.muscle for p in panels[::3]] == r.names
     for i, name in enumerate(r.names):
-        a, lm, ft = axes[3 * i: 3 * i + 3]
-        assert np.array_equal(a.get_lines()[1].get_ydata(), r.activation[i])  # [excitation, activation, reference]
-        assert np.allclose(lm.get_lines()[0].get_ydata(), r.fiber_length[i] * 1000)
-        assert np.array_equal(ft.get_lines()[0].get_ydata(), r.tendon_force[i])
+        a, lm, ft = panels[3 * i: 3 * i + 3]
+        assert (a.quantity, lm.quantity, ft.quantity) == ("activation", "fiber_length", "tendon_force")
+        assert np.array_equal(a.traces[1][2], r.activation[i])  # [excitation, activation, reference]
+        assert np.allclose(lm.traces[0][2], r.fiber_length[i] * 1000)
+        assert np.array_equal(ft.traces[0][2], r.tendon_force[i])
         has_ref = name in MUSCLES  # STATES has activation and fiber length of the 9 leg muscles, no tendon force
-        assert len(a.get_lines()) == 2 + has_ref and len(lm.get_lines()) == 1 + has_ref and len(ft.get_lines()) == 1
+        assert len(a.traces) == 2 + has_ref and len(lm.traces) == 1 + has_ref and len(ft.traces) == 1
         if has_ref:
             st = read_sto(STATES)
-            assert np.array_equal(lm.get_lines()[1].get_ydata(), st.column(f"/forceset/{name}/fiber_length") * 1000)
-            assert lm.get_lines()[1].get_linestyle() == "--"
+            assert np.array_equal(lm.traces[1][2], st.column(f"/forceset/{name}/fiber_length") * 1000)
+            assert lm.traces[1][0] == "reference"
+        assert a.ylim == (-0.02, 1.05) and lm.ylim[0] < np.min(lm.traces[0][2]) and lm.ylim[1] > np.max(lm.traces[0][2])
+    styles = {c.get_label(): c for c in fig.artists if c.get_label() in ("activation", "reference")}
+    assert len(styles["activation"].get_segments()) == 20 and styles["reference"].get_linestyle() != [(None, None)]
     # 20 muscles: 4 rows of 6 cells, all panels inside the figure, none overlapping
-    boxes = [ax.get_position() for ax in axes]
-    assert all(0 <= b.x0 < b.x1 <= 1 and 0 <= b.y0 < b.y1 <= 1 for b in boxes)
-    assert len({round(b.x0, 6) for b in boxes}) == 6 and len({round(b.y0, 6) for b in boxes}) == 12
+    boxes = [p.box for p in panels]
+    assert all(0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1 for x0, y0, x1, y1 in boxes)
+    assert len({round(b[0], 6) for b in boxes}) == 6 and len({round(b[1], 6) for b in boxes}) == 12
     assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == "reference"
     assert (tmp_path / "grid.png").stat().st_size > 50_000
     # up to STACKED_MAX muscles: one panel per quantity, as before; layout= chooses
     assert len(plot_simulation(_result(STACKED_MAX)).get_axes()) == 3
-    assert len(plot_simulation(_result(2), layout="grid").get_axes()) == 6
+    assert len(plot_simulation(_result(2), layout="grid").thelen_panels) == 6
     assert len(plot_simulation(_result(8), layout="stacked").get_axes()) == 3
     with pytest.raises(ValueError, match="layout"):
         plot_simulation(r, layout="tiles")
@@ -277,12 +283,12 @@ def test_plot_comparison_grid():
 
     c = compare(FORWARD, STATES)
     fig = plot_comparison(c)
-    axes = fig.get_axes()
-    assert len(axes) == 18 and [ax.get_title() for ax in axes[::2]] == MUSCLES
-    res_line, ref_line = axes[1].get_lines()
-    assert np.allclose(res_line.get_ydata(), c.result_values[("bifemlh_r", "fiber_length")] * 1000)
-    assert np.allclose(ref_line.get_ydata(), c.reference_values[("bifemlh_r", "fiber_length")] * 1000)
-    assert "max |diff|" in axes[1].texts[0].get_text()
+    panels = fig.thelen_panels
+    assert len(panels) == 18 and [p.title for p in panels[::2]] == MUSCLES
+    (_, _, res_y), (_, _, ref_y) = panels[1].traces
+    assert np.allclose(res_y, c.result_values[("bifemlh_r", "fiber_length")] * 1000)
+    assert np.allclose(ref_y, c.reference_values[("bifemlh_r", "fiber_length")] * 1000)
+    assert "max |diff|" in panels[1].note and any("max |diff|" in t.get_text() for t in fig.texts)
 
 
 def test_cli_simulate_reference_overlays_and_checks_before_work(tmp_path):

@@ -383,36 +383,6 @@ def _grid_titles(fig, title: str, handles: list, labels: list[str]) -> None:
     fig.supxlabel("time (s)", fontsize=9, y=0.05 / height, va="bottom")
 
 
-def _cells(fig, n: int, k: int, span: tuple[float, float]) -> list[list[Any]]:
-    """n cells of k stacked axes each (sharing the time axis within a cell; all with the time
-    span ``span``), in a grid of about square shape."""
-    from matplotlib.ticker import MaxNLocator
-
-    nrows, ncols = _grid_shape(n)
-    sp = fig.subplotpars
-    outer = fig.add_gridspec(nrows, ncols, left=sp.left, right=sp.right, top=sp.top, bottom=sp.bottom,
-                             wspace=sp.wspace, hspace=sp.hspace)
-    cells: list[list[Any]] = []
-    for i in range(n):
-        r, c = divmod(i, ncols)
-        inner = outer[r, c].subgridspec(k, 1, hspace=0.05)
-        axes: list[Any] = []
-        for j in range(k):
-            ax = fig.add_subplot(inner[j], sharex=axes[0] if axes else None)  # shared within the cell only:
-            if not axes:                                                      # a group of hundreds is slow
-                ax.set_xlim(*span)
-                ax.set_autoscalex_on(False)
-            ax.tick_params(labelsize=6, length=2, pad=1)
-            ax.yaxis.set_major_locator(MaxNLocator(3))  # few ticks: readable, and fast with hundreds of axes
-            ax.xaxis.set_major_locator(MaxNLocator(4))
-            ax.grid(True, color="0.9", lw=0.5)
-            if j < k - 1:
-                ax.tick_params(labelbottom=False)
-            axes.append(ax)
-        cells.append(axes)
-    return cells
-
-
 def plot_simulation(
     result: Any,
     names: Sequence[str] | None = None,
@@ -466,7 +436,8 @@ def plot_simulation(
         fig = _simulation_grid(t, data, names, refs, title)
     else:
         fig = _simulation_stacked(t, data, names, refs)
-        fig.suptitle(title or f"Simulation of {n} muscle{'s' if n != 1 else ''}", fontsize=13)
+        fig.suptitle(title or f"Simulation of {n} muscle{'s' if n != 1 else ''}", fontsize=13,
+                     y=1 - 0.08 / fig.get_figheight(), va="top")
     _save(fig, path, format)
     return fig
 
@@ -474,7 +445,13 @@ def plot_simulation(
 def _simulation_stacked(t, data, names, refs):
     n = len(names)
     exc, act, lm, ft = data["excitation"], data["activation"], data["fiber_length"], data["tendon_force"]
-    fig = _figure((9, 8.5 if n <= 6 else 9.5))
+    # fixed margins in inches instead of a layout engine (constrained layout measured every tick label
+    # of the three panels twice per save: most of the time of a small plot); the legend's width is
+    # measured once, below, to make room for it on the right
+    fig = _figure((9, 8.5 if n <= 6 else 9.5), layout=None)
+    width, height = fig.get_figwidth(), fig.get_figheight()
+    fig.subplots_adjust(left=0.72 / width, right=1 - 0.1 / width, top=1 - 0.62 / height, bottom=0.5 / height,
+                        hspace=0.2)
     axs = fig.subplots(3, 1, sharex=True)
     _pyplot()
     from matplotlib import colormaps
@@ -494,9 +471,11 @@ def _simulation_stacked(t, data, names, refs):
         for ax, (q, _, scale) in zip(axs, _SIM_PANELS):
             for rt, rv in _reference_lines(refs, name, q):
                 ax.plot(rt, rv * scale, color=cmap(i % 10), lw=1.3, ls=":", alpha=0.9)
-    axs[0].set(ylabel="excitation, activation (0-1)", ylim=(-0.02, 1.05), title="Excitation (dashed) and activation (solid)")
-    axs[1].set(ylabel="fiber length (mm)", title="Fiber length")
-    axs[2].set(ylabel="tendon force (N)", xlabel="time (s)", title="Tendon force", ylim=(0, None))
+    axs[0].set(ylabel="excitation, activation (0-1)", ylim=(-0.02, 1.05))
+    axs[1].set(ylabel="fiber length (mm)")
+    axs[2].set(ylabel="tendon force (N)", xlabel="time (s)", ylim=(0, None))
+    for ax, text in zip(axs, ("Excitation (dashed) and activation (solid)", "Fiber length", "Tendon force")):
+        ax.set_title(text, y=1.0)  # a fixed position: no measuring of the tick labels to place it
     axs[2].set_xlim(t[0], t[-1])
     for ax in axs:
         ax.grid(True, color="0.9", lw=0.6)
@@ -510,28 +489,39 @@ def _simulation_stacked(t, data, names, refs):
     if n <= 3:
         axs[0].legend(handles, labels, loc="upper right", fontsize=9, ncols=1)
     else:
-        fig.legend(handles, labels, loc="outside right center", fontsize=9, ncols=1 if n <= 14 else 2)
+        leg = fig.legend(handles, labels, loc="center right", bbox_to_anchor=(1 - 0.05 / width, 0.5), fontsize=9,
+                         ncols=1 if n <= 14 else 2, frameon=True)
+        room = leg.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi  # inches
+        fig.subplots_adjust(right=1 - (room + 0.15) / width)
     return fig
 
 
+#: The styles of the grid's traces (thelen._grid draws each style as one LineCollection, in this order).
+_GRID_STYLES = {"excitation": dict(color="0.55", lw=0.8, ls="--"), "activation": dict(color="C0", lw=1.2),
+                "fiber_length": dict(color="C1", lw=1.2), "tendon_force": dict(color="C2", lw=1.2),
+                "result": dict(color="C0", lw=1.2), "reference": dict(color="k", lw=0.9, ls="--", alpha=0.85)}
+
+
 def _simulation_grid(t, data, names, refs, title):
+    from ._grid import GridPanel, draw_grid
+
     n = len(names)
     fig, nrows, ncols = _grid_figure(n, 2.1, 2.3)
     _pyplot()
     from matplotlib.lines import Line2D
 
-    colors = {"activation": "C0", "fiber_length": "C1", "tendon_force": "C2"}
-    for i, (name, axes) in enumerate(zip(names, _cells(fig, n, 3, (t[0], t[-1])))):
-        axes[0].plot(t, data["excitation"][i], color="0.55", lw=0.8, ls="--")
-        for ax, (q, _label, scale) in zip(axes, _SIM_PANELS):
-            ax.plot(t, data[q][i] * scale, color=colors[q], lw=1.2)
-            for rt, rv in _reference_lines(refs, name, q):
-                ax.plot(rt, rv * scale, color="k", lw=0.9, ls="--", alpha=0.85)
-        axes[0].set_ylim(-0.02, 1.05)
-        axes[0].set_title(name, fontsize=8, pad=2)
-        if i % ncols == 0:
-            for ax, (_, label, _) in zip(axes, _SIM_PANELS):
-                ax.set_ylabel(label.replace(" (", "\n("), fontsize=6)
+    cells = []
+    for i, name in enumerate(names):
+        cell = []
+        for j, (q, label, scale) in enumerate(_SIM_PANELS):
+            traces = [("excitation", t, data["excitation"][i])] if q == "activation" else []
+            traces.append((q, t, data[q][i] * scale))
+            traces += [("reference", rt, rv * scale) for rt, rv in _reference_lines(refs, name, q)]
+            cell.append(GridPanel(name, q, traces, ylim=(-0.02, 1.05) if q == "activation" else None,
+                                  title=name if j == 0 else "", ylabel=label.replace(" (", "\n(") if i % ncols == 0 else "",
+                                  xlabels=j == len(_SIM_PANELS) - 1))
+        cells.append(cell)
+    draw_grid(fig, cells, nrows, ncols, (t[0], t[-1]), _GRID_STYLES)
     handles = [Line2D([], [], color="0.55", lw=0.8, ls="--"), Line2D([], [], color="C0", lw=1.2),
                Line2D([], [], color="C1", lw=1.2), Line2D([], [], color="C2", lw=1.2)]
     labels = ["excitation", "activation", "fiber length (mm)", "tendon force (N)"]
@@ -562,21 +552,21 @@ def plot_comparison(
     _pyplot()
     from matplotlib.lines import Line2D
 
+    from ._grid import GridPanel, draw_grid
+
     t = comparison.t
-    for m, axes in zip(muscles, _cells(fig, len(muscles), k, (t[0], t[-1]))):
-        rows = by_muscle[m]
-        for ax, r in zip(axes, rows):
+    cells = []
+    for m in muscles:
+        cell = []
+        for j, r in enumerate(by_muscle[m]):
             scale, unit = (1000.0, "mm") if r.unit == "m" else (1.0, r.unit)
             key = (r.muscle, r.quantity)
-            ax.plot(t, comparison.result_values[key] * scale, color="C0", lw=1.2)
-            ax.plot(t, comparison.reference_values[key] * scale, color="k", lw=0.9, ls="--", alpha=0.85)
-            ax.text(0.02, 0.96, f"{r.quantity}{f' ({unit})' if unit else ''}, max |diff| {r.max_abs_diff * scale:.2g}",
-                    transform=ax.transAxes, fontsize=6, va="top", ha="left", color="0.2",
-                    bbox=dict(boxstyle="square,pad=0.15", fc="white", ec="none", alpha=0.75))
-        for ax in axes[len(rows):]:
-            ax.set_visible(False)
-        axes[len(rows) - 1].tick_params(labelbottom=True)
-        axes[0].set_title(m, fontsize=8, pad=2)
+            cell.append(GridPanel(m, r.quantity, [("result", t, comparison.result_values[key] * scale),
+                                                  ("reference", t, comparison.reference_values[key] * scale)],
+                                  title=m if j == 0 else "", xlabels=j == len(by_muscle[m]) - 1,
+                                  note=f"{r.quantity}{f' ({unit})' if unit else ''}, max |diff| {r.max_abs_diff * scale:.2g}"))
+        cells.append(cell)
+    draw_grid(fig, cells, nrows, ncols, (t[0], t[-1]), _GRID_STYLES)
     _grid_titles(fig, title or f"Comparison of {len(muscles)} muscle{'s' if len(muscles) != 1 else ''} with the reference",
                  [Line2D([], [], color="C0", lw=1.2), Line2D([], [], color="k", lw=0.9, ls="--")], ["result", "reference"])
     _save(fig, path, format)
