@@ -294,12 +294,21 @@ def test_simulate_the_trial_writes_the_4x_labels(tmp_path):
               "--mtu-length", LENGTHS, "--initial-state", STATES, "-o", out, "--plot", png)
     assert "soleus_r" in res.output and "wrote" in res.output
     table = read_sto(out)
-    for name in ("soleus_r", "tib_ant_r"):
-        for q in thelen.SIM_OUTPUTS:
-            assert f"/forceset/{name}/{q}" in table.labels
+    from thelen.cli import DEFAULT_OUTPUTS  # by default the states, the forces and the inputs (docs/speed.md)
+
+    assert table.labels == [f"/forceset/{name}/{q}" for name in ("soleus_r", "tib_ant_r") for q in DEFAULT_OUTPUTS]
     assert table.labels[:5] == [f"/forceset/soleus_r/{q}" for q in
                                 ("activation", "fiber_length", "tendon_force", "fiber_velocity", "pennation_angle")]
+    assert table.metadata["outputs"] == ",".join(DEFAULT_OUTPUTS)
     assert png.exists() and png.stat().st_size > 10_000
+    run("simulate", MODEL, "--muscle", "soleus_r,tib_ant_r", "--excitation", CONTROLS, "--mtu-length", LENGTHS,
+        "--initial-state", STATES, "-o", out, "--outputs", "all", "-q")
+    every = read_sto(out)
+    for name in ("soleus_r", "tib_ant_r"):
+        for q in thelen.SIM_OUTPUTS:
+            assert f"/forceset/{name}/{q}" in every.labels
+    assert "outputs" not in every.metadata
+    assert np.array_equal(every.data[:, [every.labels.index(c) for c in table.labels]], table.data)  # the same bits
 
 
 def test_simulate_all_muscles_by_default_on_a_dt_grid(tmp_path):
@@ -384,7 +393,7 @@ def test_simulate_reports_the_formulation(tmp_path):
     assert "opensim2: Thelen2003Muscle in a Version 20302 file (OpenSim 2.x)  (the muscle)" in res.output
     assert read_sto(out).metadata["formulation"] == "opensim2 (Thelen2003Muscle in a Version 20302 file (OpenSim 2.x))"
     res = run("simulate", ARM, "--muscle", "TRIlong", "--excitation", "0.3", "--mtu-length", "0.27", "--t1", "0.05",
-              "-o", out, "--formulation", "opensim4")
+              "-o", out, "--formulation", "opensim4", "--outputs", "all")
     assert "opensim4: formulation='opensim4' requested" in res.output
     table = read_sto(out)
     assert table.metadata["formulation"].startswith("opensim4 (formulation='opensim4' requested")
@@ -397,7 +406,7 @@ def test_simulate_reports_the_formulation(tmp_path):
 def test_simulate_a_model_of_both_formulations(tmp_path):
     out, png = tmp_path / "out.sto", tmp_path / "out.png"
     res = run("simulate", DATA / "mixed_v40600.osim", "--excitation", "0.3", "--mtu-length", "0.35", "--t1", "0.05",
-              "-o", out, "--plot", png)
+              "-o", out, "--plot", png, "--outputs", "all")
     m = read_osim(DATA / "mixed_v40600.osim")
     for name in m.names:
         assert any(x.startswith(name + " ") and x.split()[-1] == m.formulation[name][0] for x in res.output.splitlines())

@@ -110,7 +110,7 @@ def test_os2x_trial_formulation(tmp_path):
     assert model.formulation["soleus_r"][1] == "Thelen2003Muscle in a Version 20302 file (OpenSim 2.x)"
     _, explicit, _ = replay(tmp_path / "b", *args, "--formulation", "opensim2")
     assert explicit.labels == default.labels and np.array_equal(explicit.data, default.data)
-    _, four, _ = replay(tmp_path / "c", *args, "--formulation", "opensim4")
+    _, four, _ = replay(tmp_path / "c", *args, "--formulation", "opensim4", "--outputs", "all")
     assert "/forceset/soleus_r/clamped_activation" in four.labels
     errs = worst_errors(model, four, states)
     report("2.x trial read as opensim4 (thelen simulate --formulation opensim4 vs published states)", errs)

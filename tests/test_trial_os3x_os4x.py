@@ -167,7 +167,7 @@ def check_against_opensim(trial: str, errs) -> None:
 @pytest.mark.parametrize("trial", list(TRIALS))
 def test_trial_matches_the_published_states_as_closely_as_opensim(tmp_path, trial):
     spec = TRIALS[trial]
-    model, out, text = replay(tmp_path, trial)
+    model, out, text = replay(tmp_path, trial, "--outputs", "all")  # every quantity (the default writes 8)
     assert model.version == spec["version"] and len(model) == spec["muscles"]
     # the default formulation: opensim4, from the file, and the CLI says so
     assert {f for f, _ in model.formulation.values()} == {"opensim4"}

@@ -17,25 +17,42 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import click
-import numpy as np
 
 from . import __version__
 from . import _text as text
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
 from ._progress import Progress
-from .demo import DEMO_NAME, DEMO_PARAMS, demo_inputs
 from ._click import Finite, Group, Threads, as_number as _as_number, fail as _fail
-from .io.sto import header_text
+
+if TYPE_CHECKING:
+    from .demo import DEMO_PARAMS, demo_inputs
 
 __all__ = ["main", "DEMO_PARAMS", "demo_inputs"]
+
+
+def __getattr__(name: str):
+    """DEMO_PARAMS and demo_inputs, from thelen.demo, loaded when asked for (thelen.demo needs numpy, and
+    ``thelen --help`` should not)."""
+    if name in ("DEMO_PARAMS", "demo_inputs"):
+        from . import demo
+
+        return getattr(demo, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 #: The options of ``thelen simulate``, as its messages name them.
 CLI_ARGS = {"model": "MODEL", "muscles": "--muscle", "excitation": "--excitation", "mtu_length": "--mtu-length",
             "mtu_speed": "--mtu-speed", "initial_state": "--initial-state", "t0": "--t0", "t1": "--t1", "dt": "--dt",
             "t": "--dt", "outputs": "--outputs"}
+#: What ``thelen simulate -o`` writes per muscle without --outputs (``--outputs all``: every quantity): the
+#: states and the forces a user compares with OpenSim's (activation and fiber length as in *_states.sto,
+#: tendon force as in *_Actuation_force.sto, fiber velocity and pennation angle as MuscleAnalysis reports them)
+#: and the inputs that drove them (excitation, muscle-tendon length and lengthening speed), so that the file
+#: can be checked and replotted on its own: 8 of the 22 (opensim2) or 44 (opensim4) quantities.
+DEFAULT_OUTPUTS = ("activation", "fiber_length", "tendon_force", "fiber_velocity", "pennation_angle", "excitation",
+                   "mtu_length", "mtu_speed")
 #: Above this size (bytes) an output table gets a warning before it is written.
 LARGE_OUTPUT = 100e6
 
@@ -174,6 +191,9 @@ def demo(output: str | None, plot_path: str | None, rtol: float) -> None:
       thelen demo
       thelen demo -o demo.sto --plot demo.png
     """
+    import numpy as np
+
+    from .demo import DEMO_NAME, demo_inputs
     from .io.results import FORMATS, write_result
     from .simulation import simulate
 
@@ -401,12 +421,14 @@ included). Times that differ by less than 1e-8 s count as the same time.
 \b
 Output, by the suffix of -o: a Storage .sto (with the inputs, the formulation
 and rtol in its header), a .csv (a header line, then rows) or a .parquet
-(needs pyarrow: pip install 'thelen[pandas]'), with, per muscle,
+(needs pyarrow: pip install 'thelen[pandas]'), with, per muscle, by default
 '/forceset/NAME/activation', '/forceset/NAME/fiber_length',
 '/forceset/NAME/tendon_force', '/forceset/NAME/fiber_velocity',
-'/forceset/NAME/pennation_angle' and the other quantities of the model
-(excitation, mtu_length, mtu_speed, norm_fiber_length, tendon_strain, ...,
-SI units); --outputs a,b,c writes only those. The size is estimated and
+'/forceset/NAME/pennation_angle' and the inputs '/forceset/NAME/excitation',
+'/forceset/NAME/mtu_length', '/forceset/NAME/mtu_speed' (SI units; 8 of the
+model's 22 quantities, 44 for opensim4); --outputs all writes every quantity
+(norm_fiber_length, tendon_strain, fiber_force, powers, ...), --outputs a,b,c
+only those (the header's 'outputs' line says which). The size is estimated and
 printed before writing (a warning above 100 MB). Written only after a
 successful run (atomically); --plot draws excitation, activation, fiber
 length and tendon force (one panel per quantity up to 6 muscles, else a grid
@@ -427,6 +449,8 @@ Examples:
       --formulation opensim4 -o out.sto
   thelen simulate gait.osim --excitation gait_controls.xml --mtu-length gait_Length.sto \\
       --outputs activation,fiber_length,tendon_force -o out.csv
+  thelen simulate gait.osim --excitation gait_controls.xml --mtu-length gait_Length.sto \\
+      --outputs all -o everything.parquet
 """
 
 
@@ -444,7 +468,10 @@ Examples:
 @click.option("--dt", type=FINITE, help="Uniform output interval, s (default: the --mtu-length table's times).")
 @click.option("--rtol", type=FINITE, default=1e-8, show_default=True, help="Relative tolerance of the integrator.")
 @click.option("--threads", type=Threads(), help="Worker threads (default: all cores).")
-@click.option("--outputs", "outputs", metavar="Q1,Q2,...", help="Only these quantities per muscle (e.g. activation,fiber_length,tendon_force; default: all).")
+@click.option("--outputs", "outputs", metavar="Q1,Q2,...|all",
+              help="The quantities written per muscle (e.g. activation,fiber_length,tendon_force), or 'all' (every "
+                   "quantity of the model; default: activation, fiber_length, tendon_force, fiber_velocity, "
+                   "pennation_angle, excitation, mtu_length, mtu_speed).")
 @click.option("-o", "--output", "output", required=True, metavar="OUT.sto", help="The trajectories (.sto, .csv or .parquet).")
 @click.option("--plot", "plot_path", metavar="OUT.png", help="Also draw a figure (.png, .pdf or .svg).")
 @click.option("--reference", "references", multiple=True, metavar="FILE.sto",
@@ -455,6 +482,7 @@ Examples:
 def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t0, t1, dt, rtol, threads, outputs, output,
              plot_path, references, quiet, formulation):
     from .io.results import FORMATS, estimate_size, require_format, result_columns, write_result
+    from .io.sto import header_text
     from .io.trial import load_trial
 
     out = check_output(output, tuple(FORMATS), "output table")
@@ -469,7 +497,8 @@ def simulate(model, muscles, excitation, mtu_length, mtu_speed, initial_state, t
     require_format(out)
     m = _read_model(model, formulation)
     refs = _reference_traces(references, _names(muscles) or m.names) if references else None
-    chosen = None if outputs is None else [q.strip() for q in outputs.split(",") if q.strip()]
+    chosen = (list(DEFAULT_OUTPUTS) if outputs is None else None if outputs.strip().lower() == "all"
+              else [q.strip() for q in outputs.split(",") if q.strip()])
     wanted = None if chosen is None else list(dict.fromkeys(chosen + (["excitation", "tendon_force"] if png else [])))
     trial = load_trial(m, _value_or_path(excitation), _value_or_path(mtu_length), initial_state,
                        mtu_speed=_value_or_path(mtu_speed), muscles=_names(muscles) or None, t0=t0, t1=t1, dt=dt,
@@ -646,6 +675,8 @@ Examples:
 @click.option("-q", "--quiet", is_flag=True, help="No summary.")
 def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output: str, speed_output: str | None,
                         speed_method: str, quiet: bool) -> None:
+    import numpy as np
+
     from .io.mtu import mtu_lengths
 
     mpath = check_input(model, "the model")
