@@ -8,12 +8,12 @@ instead, to show the traceback.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from typing import Any, Sequence
 
 import click
-import numpy as np
 
 from .errors import ThelenError
 
@@ -98,7 +98,7 @@ class Finite(click.ParamType):
         number = value if isinstance(value, float) else as_number(str(value))
         if number is None:
             self.fail(f"{str(value)!r} is not a number", param, ctx)
-        if not np.isfinite(number):
+        if not math.isfinite(number):
             raise fail(f"{opt(param)} must be a finite number, got {value}")
         return float(number)
 

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-import numpy as np
+if TYPE_CHECKING:  # numpy loads when a summary is made, not with the command line
+    import numpy as np
 
 __all__ = ["table", "grouped", "formulation_lines", "groups_by_formulation", "model_summary"]
 
@@ -45,6 +46,8 @@ def formulation_lines(model, names: Sequence[str]) -> str:
 
 
 def groups_by_formulation(model, names: Sequence[str]) -> list[tuple[str, np.ndarray]]:
+    import numpy as np
+
     """[(formulation, indices into names)], in order of first appearance."""
     order: dict[str, list[int]] = {}
     for i, n in enumerate(names):
@@ -60,17 +63,24 @@ def _short_table() -> dict[str, tuple[str, str]]:
 
 
 #: Each parameter's symbol and the unit it is shown in (the core's table; angles in degrees).
-SHORT = _short_table()
+def __getattr__(name: str) -> Any:
+    """``SHORT``: field -> (symbol, unit) of thelen info's tables, built from thelen.params when first asked for."""
+    if name == "SHORT":
+        globals()["SHORT"] = table = _short_table()
+        return table
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _fmt(field: str, v: float) -> str:
+    import numpy as np
+
     if field in ("pennation_angle_at_optimal", "maximum_pennation_angle"):
         return f"{np.degrees(v):.2f}"
     return f"{v:.6g}"
 
 
 def _short(f: str) -> tuple[str, str]:
-    return SHORT.get(f, (f, ""))
+    return __getattr__("SHORT").get(f, (f, "")) if "SHORT" not in globals() else globals()["SHORT"].get(f, (f, ""))
 
 
 def model_summary(m, names: Sequence[str]) -> list[str]:
@@ -125,6 +135,8 @@ def model_summary(m, names: Sequence[str]) -> list[str]:
 
 
 def simulation_summary(trial, result, wall: float) -> list[str]:
+    import numpy as np
+
     """The lines ``thelen simulate`` prints after a run: the work, the formulations, a row per
     muscle (peak tendon force, fiber length and activation ranges), what the trial assumed."""
     names, m = trial.names, trial.model

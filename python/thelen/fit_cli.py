@@ -6,7 +6,6 @@ the copy :func:`thelen.fit.write_fitted_osim`."""
 from __future__ import annotations
 
 import click
-import numpy as np
 
 from ._click import Finite, fail
 from ._outputs import PendingFiles, check_input, check_output, refuse_overwriting_inputs
@@ -48,6 +47,8 @@ Example:
 @click.option("--formulation", type=click.Choice(["opensim2", "opensim4"]), default=None, metavar="opensim2|opensim4",
               help="Read the muscle as this formulation (default: by element and file version, as thelen simulate).")
 def fit_command(model, muscle, excitation, mtu_length, measured, free, rtol, output, plot_path, quiet, formulation):
+    import numpy as np
+
     from .cli import _plot_module, _read_model, _value_or_path
     from .errors import FileFormatError
     from .fit import fit as run_fit, plot_fit, write_fitted_osim

@@ -22,12 +22,16 @@ import secrets
 from pathlib import Path
 from typing import Sequence
 
+from typing import TYPE_CHECKING
+
 import click
-import numpy as np
 
 from ._click import Finite
-from .sampling import SAMPLERS, parse_spread
-from .signal import Signal
+
+if TYPE_CHECKING:  # numpy, the samplers and the signals load when a sweep runs, not with the command line
+    import numpy as np
+
+    from .signal import Signal
 
 __all__ = ["run_command", "parse_vary", "SAMPLER_NAMES"]
 
@@ -52,6 +56,8 @@ def parse_vary(items: Sequence[str]) -> dict[str, str]:
                         "tendon_slack_length=0.24:0.26")
         if name in out:
             raise _fail(f"--vary {name} is given twice")
+        from .sampling import parse_spread
+
         try:
             parse_spread(name, spec)
         except ValueError as exc:
@@ -67,6 +73,9 @@ def _number(text: str) -> float | None:
 
 
 def _excitation(spec: str, muscle: str) -> Signal:
+    import numpy as np
+    from .signal import Signal
+
     value = _number(spec)
     if value is not None:
         if not np.isfinite(value):
@@ -83,6 +92,9 @@ def _excitation(spec: str, muscle: str) -> Signal:
 
 
 def _mtu_length(spec: str, muscle: str) -> Signal:
+    import numpy as np
+    from .signal import Signal
+
     value = _number(spec)
     if value is not None:
         if not (np.isfinite(value) and value > 0):
@@ -98,6 +110,8 @@ def _mtu_length(spec: str, muscle: str) -> Signal:
 
 
 def _times(t0: float | None, t1: float | None, dt: float | None, signals: Sequence[Signal]) -> np.ndarray:
+    import numpy as np
+
     lo = max([s.span[0] for s in signals] + [-np.inf])
     hi = min([s.span[1] for s in signals] + [np.inf])
     t0 = (lo if np.isfinite(lo) else 0.0) if t0 is None else t0
@@ -120,6 +134,8 @@ def _times(t0: float | None, t1: float | None, dt: float | None, signals: Sequen
 
 
 def _summary(path: str, plot: str | None, quiet: bool) -> None:
+    import numpy as np
+
     import click
 
     from ._text import table as _table  # the table format of the other commands
@@ -170,6 +186,9 @@ def run_command(model: str | None, muscle: str | None, vary: Sequence[str], samp
                 dt: float | None, rtol: float, chunk: int, scheduler: str | None, output: str | None,
                 summary: str | None, plot: str | None, quiet: bool, formulation: str | None) -> None:
     """The ``thelen sweep`` command (see the module docstring)."""
+    import numpy as np
+    from .sampling import SAMPLERS
+
     import click
 
     if summary is not None:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import MissingExtraError
 
-__all__ = ["result_columns", "result_frame", "result_dataset", "write_result", "estimate_size", "UNITS", "FORMATS",
+__all__ = ["result_columns", "result_block", "result_frame", "result_dataset", "write_result", "estimate_size", "UNITS", "FORMATS",
            "FIRST"]
 
 #: The quantities written per muscle, in this order first; then the rest, in the core's order.
@@ -86,8 +86,20 @@ def result_frame(result, outputs: Sequence[str] | None = None):
     from .frames import pandas
 
     pd = pandas()
-    cols = result_columns(result, outputs=outputs)
-    return pd.DataFrame(cols, index=pd.Index(np.asarray(result.t), name="time"))
+    labels, block = result_block(result, outputs=outputs)
+    # one (columns, times) block, copied once, handed to pandas as the frame's single block: a dict of
+    # columns would be copied column by column and then consolidated (4-16x the simulation's time)
+    return pd.DataFrame(block.T, index=pd.Index(np.asarray(result.t), name="time"), columns=labels, copy=False)
+
+
+def result_block(result, names: Sequence[str] | None = None, outputs: Sequence[str] | None = None
+                 ) -> tuple[list[str], np.ndarray]:
+    """(labels, values): the columns of :func:`result_columns` as one C-contiguous (columns, times) array."""
+    cols = result_columns(result, names, outputs)
+    block = np.empty((len(cols), np.asarray(result.t).size))
+    for j, v in enumerate(cols.values()):
+        block[j] = v
+    return list(cols), block
 
 
 def result_dataset(result, outputs: Sequence[str] | None = None):
@@ -174,7 +186,11 @@ def write_result(path: str | os.PathLike, result, names: Sequence[str] | None = 
     from .frames import pandas
 
     pd = pandas()
-    df = pd.DataFrame({"time": t, **cols})
+    block = np.empty((len(cols) + 1, t.size))  # one block (a dict of columns is copied column by column)
+    block[0] = t
+    for j, v in enumerate(cols.values()):
+        block[j + 1] = v
+    df = pd.DataFrame(block.T, columns=["time", *cols], copy=False)
     tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
         df.to_parquet(tmp, index=False)

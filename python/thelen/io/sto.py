@@ -542,7 +542,7 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = 
         with os.fdopen(fd, "wb") as f:
             f.write(("\n".join(header) + "\n").encode("utf-8"))
             total = len(rows)
-            block = max(1, 2_000_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~40 MB of text each
+            block = max(1, 100_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~2 MB of text a block
             for start in range(0, total, block):
                 f.write(format_rows(rows[start : start + block], sep))
                 if progress is not None:
