@@ -155,6 +155,21 @@ def format_rows(values: _Array, cols: int, sep: str) -> bytes:
     """Rows of ``cols`` values (``values``: rows * cols, flat, row-major) as text: each value
     ``%.17g`` (Python's ``"%.17g" % v``, byte for byte), joined by ``sep``, each row ended by ``\\n``."""
 
+def check_times(times: _Array) -> tuple[int, int]:
+    """Knot times in one pass: (0, -1) when good; (1, i) non-finite at i, (2, i) times[i+1] <= times[i], (3, 0) the span overflows."""
+
+def first_non_finite(values: _Array) -> int:
+    """The first index of a non-finite value, or -1."""
+
+def first_outside(values: _Array, lo: float, hi: float) -> int:
+    """The first index of a value below lo or above hi (hi NaN: no bound), or -1."""
+
+def check_pieces(times: _Array, values: _Array, coef: _Array, rows: int, tol: float) -> tuple[int, int, int, float, float, float]:
+    """A signal's pieces against its knots: (0, ...) good, (1, r, i, ...) a non-finite coefficient, (2, r, i, end, err, scale) a missed knot."""
+
+def cubic_outside(times: _Array, coef: _Array, rows: int, lo: float, hi: float) -> tuple[int, int, int, float, float]:
+    """A cubic's first extremum between knots outside [lo, hi]: (root, row, piece, s, value), root -1 if none."""
+
 class Stepper:
     """N muscles of one formulation advanced one step at a time (behind ``thelen.Muscles``)."""
 

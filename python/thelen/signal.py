@@ -48,18 +48,15 @@ def _times(times: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name}: times must be 1-D, got shape {t.shape}")
     if t.size < 2:
         raise ValueError(f"{name}: needs at least 2 samples, got {t.size}")
-    bad = ~np.isfinite(t)
-    if bad.any():
-        raise ValueError(f"{name}: times must be finite, got {float(t[bad][0])!r} at index {int(np.argmax(bad))}")
-    with np.errstate(over="ignore"):
-        d = np.diff(t)
-        span = t[-1] - t[0]
-    if (d <= 0).any():
-        i = int(np.argmax(d <= 0))
+    t = np.ascontiguousarray(t)
+    code, i = _core.check_times(t)  # one pass in the core: finite, strictly increasing, a finite span
+    if code == 1:
+        raise ValueError(f"{name}: times must be finite, got {float(t[i])!r} at index {i}")
+    if code == 2:
         raise ValueError(
             f"{name}: times must be strictly increasing, but times[{i + 1}]={float(t[i + 1])!r} <= times[{i}]={float(t[i])!r}"
         )
-    if not np.isfinite(span) or not np.isfinite(d).all():
+    if code == 3:
         raise ValueError(
             f"{name}: the span times[-1] - times[0] = {float(t[-1])!r} - {float(t[0])!r} overflows; expected times "
             "whose differences are finite"
@@ -73,9 +70,10 @@ def _values(values: Any, k: int | None, name: str) -> np.ndarray:
     if k is not None:
         if v.ndim not in (1, 2) or v.shape[-1] != k:
             raise ValueError(f"{name}: values must have shape (K,) or (N, K) with K={k} times, got {v.shape}")
-    bad = ~np.isfinite(v)
-    if bad.any():
-        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+    v = np.ascontiguousarray(v) if v.ndim else v
+    j = _core.first_non_finite(v.reshape(-1))
+    if j >= 0:
+        idx = tuple(int(i) for i in np.unravel_index(j, v.shape))
         raise ValueError(f"{name}: values must be finite, got {float(v[idx])!r} at index {idx}")
     return v
 
@@ -93,28 +91,23 @@ def _check_pieces(name: str, t: np.ndarray, y: np.ndarray, coef: np.ndarray) -> 
     overflows, ``[0, 5e-324]``) or, for a cubic, too unevenly spaced (``[0, 1e-15, 1e-5, ...]``:
     the second derivatives, about 1e20 there, cancel to far worse than double precision).
     """
-    if not np.isfinite(coef).all():
-        r, i = (int(x) for x in np.argwhere(~np.isfinite(coef).all(axis=2))[0])
+    h = t[1:] - t[:-1]
+    code, r, i, end, err, scale = _core.check_pieces(t, np.ascontiguousarray(y).reshape(-1), np.ascontiguousarray(coef).reshape(-1),
+                                                     y.shape[0], KNOT_TOLERANCE)  # one pass in the core
+    if code == 1:
         raise ValueError(
             f"{name}: the polynomial on [times[{i}], times[{i + 1}]] = [{float(t[i])!r}, {float(t[i + 1])!r}] overflows "
             f"(spacing {float(t[i + 1] - t[i]):.3g} s, largest |value| {float(np.abs(y[r]).max()):.3g}"
             + (f", muscle {r}" if y.shape[0] > 1 else "")
             + "); expected values and knot spacings whose slopes are finite: merge or drop close knots, rescale huge values"
         )
-    h = t[1:] - t[:-1]
-    with np.errstate(all="ignore"):
-        end = coef[..., 0] + h * (coef[..., 1] + h * (coef[..., 2] + h * coef[..., 3]))
-    scale = np.maximum(np.abs(y).max(axis=1, keepdims=True), np.finfo(np.float64).tiny)
-    err = np.abs(end - y[:, 1:])
-    bad = ~(err <= KNOT_TOLERANCE * scale)
-    if bad.any():
-        r, i = (int(x) for x in np.argwhere(bad)[0])
+    if code == 2:
         hmin = float(h.min())
         raise ValueError(
             f"{name}: knots too close together for double precision: the piece on [times[{i}], times[{i + 1}]] = "
-            f"[{float(t[i])!r}, {float(t[i + 1])!r}] gives {float(end[r, i]):.17g} at its end instead of values[{i + 1}] = "
-            f"{float(y[r, i + 1]):.17g} (error {float(err[r, i]):.3g}, more than {KNOT_TOLERANCE:g} of the largest "
-            f"|value| {float(scale[r, 0]):.3g}" + (f", muscle {r}" if y.shape[0] > 1 else "") + "); "
+            f"[{float(t[i])!r}, {float(t[i + 1])!r}] gives {end:.17g} at its end instead of values[{i + 1}] = "
+            f"{float(y[r, i + 1]):.17g} (error {err:.3g}, more than {KNOT_TOLERANCE:g} of the largest "
+            f"|value| {scale:.3g}" + (f", muscle {r}" if y.shape[0] > 1 else "") + "); "
             f"the smallest spacing is {hmin:.3g} s of a span of {float(t[-1] - t[0]):.3g} s: merge or drop the close knots"
         )
     return coef

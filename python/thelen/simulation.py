@@ -254,32 +254,17 @@ def _check_between_knots(sig: Signal, name: str, lo: float, hi: float | None) ->
     if sig.times is None or not (math.isfinite(lo) or (hi is not None and math.isfinite(hi))):
         return  # (a constant has no knots: only a cubic is checked here)
     c = sig.coef  # (rows, pieces, 4)
-    h = np.diff(sig.times)  # (pieces,)
-    c1, c2, c3 = c[..., 1], c[..., 2], c[..., 3]
-    disc = (2 * c2) ** 2 - 12 * c3 * c1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
-        roots = np.stack([(-2 * c2 + sq) / (6 * c3), (-2 * c2 - sq) / (6 * c3), np.where(c2 != 0, -c1 / (2 * c2), np.nan)])
-    quadratic = c3 == 0
-    roots[0] = np.where(quadratic, roots[2], roots[0])
-    roots[1] = np.where(quadratic, np.nan, roots[1])
-    roots = roots[:2]
-    inside = (roots > 0) & (roots < h)
-    r = np.where(inside, roots, 0.0)
-    val = c[..., 0] + r * (c1 + r * (c2 + r * c3))
-    low = inside & (val < lo)
-    high = inside & (val > hi) if hi is not None else np.zeros_like(inside)
-    bad = low | high
-    if bad.any():
-        k, row, piece = (int(i) for i in np.argwhere(bad)[0])
-        t_bad = float(sig.times[piece] + r[k, row, piece])
+    k, row, piece, r, val = _core.cubic_outside(np.ascontiguousarray(sig.times, dtype=np.float64), np.ascontiguousarray(c).reshape(-1), c.shape[0], lo,
+                                                math.nan if hi is None else hi)  # one pass in the core
+    if k >= 0:
+        t_bad = float(sig.times[piece] + r)
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
         who = f" (muscle {row})" if c.shape[0] > 1 else ""
         raise InputError(
             f"{name}{who}: the cubic spline through the values overshoots between its knots: "
-            f"{float(val[k, row, piece])!r} at t = {t_bad!r} s (values must be {rng}); "
+            f"{val!r} at t = {t_bad!r} s (values must be {rng}); "
             "use Signal.linear or Signal.steps, or add knots",
-            field=name, index=(row,) if c.shape[0] > 1 else None, value=float(val[k, row, piece]), t=t_bad, expected=rng,
+            field=name, index=(row,) if c.shape[0] > 1 else None, value=val, t=t_bad, expected=rng,
         )
 
 
@@ -302,12 +287,14 @@ def _signal_arg(sig: Signal | float | int, name: str, t: np.ndarray, n: int, lo:
     if packed is not None and packed[0] == (name, lo, hi):
         return packed[1]
     v = np.asarray(sig.values)
+    first = -1
     if v.ndim == 0:  # one constant: plain comparisons (NaN is refused by Signal)
         out_of_range = not (float(v) >= lo and (hi is None or float(v) <= hi))
     else:
-        out_of_range = bool((v < lo).any() or (hi is not None and (v > hi).any()))
+        first = _core.first_outside(np.ascontiguousarray(v, dtype=np.float64).reshape(-1), lo, math.nan if hi is None else hi)
+        out_of_range = first >= 0
     if out_of_range:
-        idx = tuple(int(i) for i in np.argwhere((v < lo) | ((v > hi) if hi is not None else False))[0])
+        idx = tuple(int(i) for i in np.unravel_index(first, v.shape)) if v.ndim else ()
         rng = f"in [{lo}, {hi}]" if hi is not None else f"> {lo}"
         raise InputError(f"{name}: values must be {rng}, got {v[idx]!r} at index {idx}", field=name, index=idx, value=float(v[idx]), expected=rng)
     if sig.kind == "cubic":

@@ -11,6 +11,7 @@ use thelen::curves;
 use thelen::Formulation;
 
 mod args;
+mod checks;
 mod errors;
 mod format;
 mod stepper;
@@ -431,6 +432,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(format::format_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::check_times, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::first_non_finite, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::first_outside, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::check_pieces, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::cubic_outside, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_one, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;
