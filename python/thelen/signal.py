@@ -91,7 +91,6 @@ def _check_pieces(name: str, t: np.ndarray, y: np.ndarray, coef: np.ndarray) -> 
     overflows, ``[0, 5e-324]``) or, for a cubic, too unevenly spaced (``[0, 1e-15, 1e-5, ...]``:
     the second derivatives, about 1e20 there, cancel to far worse than double precision).
     """
-    h = t[1:] - t[:-1]
     code, r, i, end, err, scale = _core.check_pieces(t, np.ascontiguousarray(y).reshape(-1), np.ascontiguousarray(coef).reshape(-1),
                                                      y.shape[0], KNOT_TOLERANCE)  # one pass in the core
     if code == 1:
@@ -102,7 +101,7 @@ def _check_pieces(name: str, t: np.ndarray, y: np.ndarray, coef: np.ndarray) -> 
             + "); expected values and knot spacings whose slopes are finite: merge or drop close knots, rescale huge values"
         )
     if code == 2:
-        hmin = float(h.min())
+        hmin = float((t[1:] - t[:-1]).min())
         raise ValueError(
             f"{name}: knots too close together for double precision: the piece on [times[{i}], times[{i + 1}]] = "
             f"[{float(t[i])!r}, {float(t[i + 1])!r}] gives {end:.17g} at its end instead of values[{i + 1}] = "

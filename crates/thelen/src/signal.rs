@@ -168,6 +168,9 @@ pub fn natural_cubic_into(times: &[f64], values: &[f64], out: &mut [f64]) {
     let k = times.len();
     assert!(k >= 2 && values.len() == k && out.len() == 4 * (k - 1), "natural_cubic: K >= 2 knots, K values, 4 (K - 1) outputs");
     let h: Vec<f64> = (0..k - 1).map(|i| times[i + 1] - times[i]).collect();
+    // each piece's slope, divided once (the same operation as in the sweep's right-hand side and
+    // the linear coefficient, so the same bits; it halves the divisions, the costly part)
+    let slope: Vec<f64> = (0..k - 1).map(|i| (values[i + 1] - values[i]) / h[i]).collect();
     let mut m = vec![0.0; k];
     if k > 2 {
         let n = k - 2;
@@ -176,7 +179,7 @@ pub fn natural_cubic_into(times: &[f64], values: &[f64], out: &mut [f64]) {
         let mut d = vec![0.0; n];
         let diag = |i: usize| 2.0 * (h[i] + h[i + 1]);
         let off = |i: usize| h[i + 1];
-        let rhs = |i: usize| 6.0 * ((values[i + 2] - values[i + 1]) / h[i + 1] - (values[i + 1] - values[i]) / h[i]);
+        let rhs = |i: usize| 6.0 * (slope[i + 1] - slope[i]);
         c[0] = if n > 1 { off(0) / diag(0) } else { 0.0 };
         d[0] = rhs(0) / diag(0);
         for i in 1..n {
@@ -192,7 +195,7 @@ pub fn natural_cubic_into(times: &[f64], values: &[f64], out: &mut [f64]) {
     }
     for (i, o) in out.chunks_exact_mut(4).enumerate() {
         o[0] = values[i];
-        o[1] = (values[i + 1] - values[i]) / h[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
+        o[1] = slope[i] - h[i] * (2.0 * m[i] + m[i + 1]) / 6.0;
         o[2] = m[i] / 2.0;
         o[3] = (m[i + 1] - m[i]) / (6.0 * h[i]);
     }
