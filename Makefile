@@ -68,6 +68,7 @@ bench: setup
 	$(PY) benchmarks/bench_opensim4.py
 	$(PY) benchmarks/bench_calls.py
 	$(PY) benchmarks/bench_trial.py
+	$(PY) benchmarks/bench_user.py
 	$(PY) benchmarks/bench_jax.py
 	$(PY) benchmarks/bench_fit.py --repeat 2
 	$(PY) benchmarks/bench_sweep.py

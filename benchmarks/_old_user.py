@@ -12,7 +12,7 @@ import numpy as np
 
 from thelen._numeric import real_array
 from thelen.errors import InputError
-from thelen.plot import _SIM_PANELS, _figure, _grid_figure, _grid_titles, _pyplot, _reference_lines
+from thelen.plot import _SIM_PANELS, _figure, _grid_figure, _grid_shape, _grid_titles, _pyplot, _reference_lines
 
 KNOT_TOLERANCE = 1e-9
 

@@ -145,7 +145,7 @@ def main() -> None:
             print(f"2. default outputs: {len(DEFAULT_OUTPUTS)} quantities per muscle = {d / a:.3f} of --outputs all "
                   f"({len(result_columns(res)) // len(res.names)} quantities)")
         if 3 in parts:
-            part_plots(trial, res, tr92, res92, tmp, repeats)
+            part_plots(trial, res, tr92, res92, tmp, repeats, args.quick)
         if 4 in parts:
             part_startup(repeats)
         if 5 in parts:
@@ -156,13 +156,13 @@ def main() -> None:
             part_command(tmp, lengths92, max(1, repeats // 2))
 
 
-def part_plots(trial, res, tr92, res92, tmp: Path, repeats: int) -> None:
+def part_plots(trial, res, tr92, res92, tmp: Path, repeats: int, quick: bool) -> None:
     from thelen.plot import plot_simulation
 
     print("3. figures (PNG)")
     r = max(1, repeats // 2)
     for label, tr, rs in (("54 muscles (gait2354 trial)", trial, res), ("92 muscles (gait2392)", tr92, res92)):
-        _grid_row(label, tr, rs, tmp, r)
+        _grid_row(label, tr, rs, tmp, r, baseline=not (quick and len(tr.names) > 60))  # --quick: 92's old grid left out
     six = trial.names[:6]
     tr6 = load_trial(TRIAL_ARGS[0], TRIAL_ARGS[2], TRIAL_ARGS[4], TRIAL_ARGS[8], mtu_speed=TRIAL_ARGS[6], muscles=six)
     r6 = tr6.simulate()
@@ -176,7 +176,7 @@ def part_plots(trial, res, tr92, res92, tmp: Path, repeats: int) -> None:
     print(f"  stacked, 6 muscles: new {w_new:6.2f} s, old {w_old:6.2f} s, {w_old / w_new:5.1f}x")
 
 
-def _grid_row(label: str, tr, rs, tmp: Path, r: int) -> None:
+def _grid_row(label: str, tr, rs, tmp: Path, r: int, baseline: bool = True) -> None:
     from thelen.plot import plot_simulation
 
     plot_simulation(rs, tr.names, tmp / "warm.png")  # fonts and caches, once
@@ -187,6 +187,9 @@ def _grid_row(label: str, tr, rs, tmp: Path, r: int) -> None:
         fig = old.simulation_grid(t, old.plot_data(rs), tr.names, [], "x")
         fig.savefig(tmp / "old.png", dpi=120)
 
+    if not baseline:
+        print(f"  grid of {label}: new {w_new:6.2f} s (the old grid: without --quick)")
+        return
     w_old, _ = timed(before, 1)
     print(f"  grid of {label}: new {w_new:6.2f} s, old {w_old:6.2f} s, {w_old / w_new:5.1f}x")
 

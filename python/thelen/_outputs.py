@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import os
-import secrets
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -86,6 +85,8 @@ class PendingFiles:
 
     def figure(self, draw: Callable[[Path, str], Any], target: Path) -> None:
         """draw(temporary path, format) now; the file appears at target on :meth:`publish`."""
+        import secrets  # (hmac and hashlib: not loaded by thelen --help)
+
         tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
         try:
             draw(tmp, target.suffix.lstrip(".").lower())

@@ -18,7 +18,6 @@ parameter.
 from __future__ import annotations
 
 import os
-import secrets
 from pathlib import Path
 from typing import Sequence
 
@@ -172,6 +171,8 @@ def _summary(path: str, plot: str | None, quiet: bool) -> None:
     if len(failed) > 5:
         click.echo(f"failed: ... and {len(failed) - 5} more sets")
     if target is not None:
+        import secrets  # (hmac and hashlib: not loaded by thelen --help)
+
         tmp = target.parent / f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
         try:
             plot_summary(ds, tmp, format=target.suffix.lstrip(".").lower())
