@@ -26,7 +26,10 @@ shared: the CPU seconds say what the code costs, the wall what a user waited).
    ``simulate`` of a new signal, ns per knot, against NumPy's checks; 1 s of a
    muscle with 100,001 and 1,001 cubic knots, construction included.
 7. The command as a whole: ``thelen simulate`` on the gait2354 trial (and on
-   92 gait2392 muscles), without and with ``--plot``, and ``--outputs all``.
+   92 gait2392 muscles), without and with ``--plot``, and ``--outputs all``;
+   with ``--baseline PYTHONPATH`` also the same commands with an older
+   thelen (``git archive COMMIT python | tar -x -C DIR``, then copy
+   ``python/thelen/_core.abi3.so`` into ``DIR/python/thelen/``), side by side.
 """
 
 from __future__ import annotations
@@ -68,8 +71,8 @@ def timed(fn, repeats: int) -> tuple[float, float]:
     return min(walls), min(cpus)
 
 
-def run(cmd: list[str], repeats: int) -> float:
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "python")}
+def run(cmd: list[str], repeats: int, python_path: str | None = None) -> float:
+    env = {**os.environ, "PYTHONPATH": python_path or str(ROOT / "python")}
     walls = []
     for _ in range(repeats):
         t = time.perf_counter()
@@ -123,6 +126,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", default="1,2,3,4,5,6,7")
+    ap.add_argument("--baseline", metavar="PYTHONPATH",
+                    help="7.: also run the command with the thelen package found there (an export of an older commit's "
+                         "python/ folder with this build's _core.abi3.so copied in), side by side")
     args = ap.parse_args()
     parts = {int(p) for p in args.parts.split(",")}
     repeats = 2 if args.quick else 5
@@ -153,7 +159,7 @@ def main() -> None:
         if 6 in parts:
             part_signals(repeats)
         if 7 in parts:
-            part_command(tmp, lengths92, max(1, repeats // 2))
+            part_command(tmp, lengths92, max(1, repeats // 2), args.baseline)
 
 
 def part_plots(trial, res, tr92, res92, tmp: Path, repeats: int, quick: bool) -> None:
@@ -266,7 +272,7 @@ def _signal_row(k: int, p, t_out, repeats: int) -> None:
           f"{c_whole * 1e3:6.2f} ms")
 
 
-def part_command(tmp: Path, lengths92: Path, repeats: int) -> None:
+def part_command(tmp: Path, lengths92: Path, repeats: int, baseline: str | None) -> None:
     print("7. the command as a whole (subprocesses, wall)")
     out = str(tmp / "out.sto")
     rows = [
@@ -282,8 +288,15 @@ def part_command(tmp: Path, lengths92: Path, repeats: int) -> None:
     ]
     for label, a in rows:
         w = run([*THELEN, "simulate", *a], repeats)
-        print(f"  {label:42s} {w:6.2f} s  ({Path(out).stat().st_size / 1e6:5.1f} MB)")
-    print(f"  thelen --help {run([*THELEN, '--help'], repeats):6.2f} s")
+        line = f"  {label:42s} {w:6.2f} s  ({Path(out).stat().st_size / 1e6:5.1f} MB)"
+        if baseline and "--outputs" not in a:  # the old default wrote every quantity
+            wb = run([*THELEN, "simulate", *a], repeats, baseline)
+            line += f";  before {wb:6.2f} s ({Path(out).stat().st_size / 1e6:5.1f} MB), {wb / w:4.1f}x"
+        print(line)
+    line = f"  thelen --help {run([*THELEN, '--help'], repeats):6.2f} s"
+    if baseline:
+        line += f";  before {run([*THELEN, '--help'], repeats, baseline):6.2f} s"
+    print(line)
 
 
 if __name__ == "__main__":
