@@ -14,10 +14,7 @@ from __future__ import annotations
 from typing import Sequence
 
 import click
-import numpy as np
 
-from . import _text as text
-from ._click import fail as _fail
 from ._outputs import check_input, check_output
 
 __all__ = ["mtu_lengths_command", "MTU_LENGTHS_HELP"]
@@ -82,6 +79,10 @@ Examples:
 @click.option("-q", "--quiet", is_flag=True, help="No summary.")
 def mtu_lengths_command(model: str, motion: str, muscles: Sequence[str], output: str, speed_output: str | None,
                         speed_method: str, speeds: str | None, in_degrees: str | None, quiet: bool) -> None:
+    import numpy as np  # here, not at the top: ``thelen --help`` loads no numpy (docs/speed.md)
+
+    from . import _text as text
+    from ._click import fail as _fail
     from .cli import _names, _refuse
     from .io.mtu import mtu_lengths
 

@@ -11,7 +11,9 @@ use thelen::curves;
 use thelen::Formulation;
 
 mod args;
+mod checks;
 mod errors;
+mod format;
 mod stepper;
 mod threads;
 
@@ -61,7 +63,7 @@ impl<'a, 'py> FromPyObject<'a, 'py> for Arr<'py> {
     }
 }
 
-fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
+pub(crate) fn slice<'a>(a: &'a Arr<'_>, name: &str) -> PyResult<&'a [f64]> {
     // SAFETY: a live array, only read while the call runs (see `Arr`)
     unsafe { a.0.as_slice() }
         .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array")))
@@ -437,6 +439,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SIGNIFICANT_REAL", thelen::opensim4::params::SIGNIFICANT_REAL)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(format::format_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::check_times, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::first_non_finite, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::first_outside, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::check_pieces, m)?)?;
+    m.add_function(wrap_pyfunction!(checks::cubic_outside, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_one, m)?)?;
     m.add_function(wrap_pyfunction!(derivatives, m)?)?;
     m.add_function(wrap_pyfunction!(active_force_length, m)?)?;
