@@ -4,10 +4,17 @@
 #               and simulates the bundled default muscle
 #   make test   sets everything up (also the `dev` extra of pyproject.toml and,
 #               where it installs, opensim 4.6) and runs every test: cargo test,
-#               then plain pytest (the tests, the README's examples, the doctests:
-#               pyproject.toml [tool.pytest.ini_options]), then `make lint`
+#               then plain pytest (the tests, the examples of the README and of
+#               docs/*.md, the doctests: pyproject.toml [tool.pytest.ini_options]),
+#               then `make lint`
 #   make lint   ruff and mypy (pinned in the `dev` extra; configured in
 #               pyproject.toml [tool.ruff], [tool.mypy])
+#   make wheel  a binary wheel and the sdist in dist/ (docs/development.md)
+#   make wheel-check  the wheel installed in a fresh virtual environment with
+#               no cargo and no C compiler on its PATH: the demo, the
+#               quickstart and a bundled trial run from it (.ci/wheel-check)
+#   make docs   the documentation site in site/ (mkdocs.yml; its figures made
+#               by docs/make_figures.py), warnings as errors
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -15,7 +22,7 @@ SOURCES := $(shell find crates python -name '*.rs' -o -name '*.py' -o -name '*.p
 # the packages of an extra of pyproject.toml, one a line (the one list of them)
 EXTRA = $(PY) -c 'import sys, tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"][sys.argv[1]]))'
 
-.PHONY: setup demo test test-rust test-python lint bench clean
+.PHONY: setup demo test test-rust test-python lint bench clean wheel wheel-check docs
 
 setup: $(VENV)/.built $(VENV)/.deps-test
 
@@ -55,7 +62,7 @@ test-python: setup
 
 # both linters run (so that one run shows every finding), then it fails if
 # either did; examples/ is checked once it exists
-LINT_PATHS := python tests benchmarks $(wildcard examples)
+LINT_PATHS := python tests benchmarks docs/make_figures.py docs/griffe_docstrings.py $(wildcard examples)
 lint: $(VENV)/.deps-test
 	@rc=0; \
 	echo "ruff check $(LINT_PATHS)"; $(VENV)/bin/ruff check $(LINT_PATHS) || rc=1; \
@@ -72,5 +79,27 @@ bench: setup
 	$(PY) benchmarks/bench_fit.py --repeat 2
 	$(PY) benchmarks/bench_sweep.py
 
+# release profile, abi3 (CPython >= 3.11: one wheel serves every version); on
+# Linux linked by zig (the `ziglang` package of the `dev` extra) against glibc
+# 2.17, so that the tag is manylinux2014 whatever this machine's glibc is
+# (linked natively the wheel needs the build machine's glibc: here 2.34). The
+# sdist is built first and the wheel from it, so a wheel proves the sdist whole.
+ifeq ($(shell uname -s),Linux)
+WHEEL_FLAGS := --zig --compatibility manylinux2014
+endif
+wheel: $(VENV)/.deps-test
+	rm -rf dist
+	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH maturin build --release --sdist $(WHEEL_FLAGS) -o dist
+
+wheel-check: wheel
+	PYTHON=$(PYTHON) bash .ci/wheel-check dist
+
+# the figures first (docs/make_figures.py writes docs/img/*.png, not committed),
+# then the site; --strict: any warning (a broken link, a missing page or
+# figure, a docstring mkdocstrings cannot read) fails the build
+docs: $(VENV)/.built $(VENV)/.deps-test
+	$(PY) docs/make_figures.py docs/img
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict -q
+
 clean:
-	rm -rf $(VENV) target
+	rm -rf $(VENV) target dist site docs/img
