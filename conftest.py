@@ -1,6 +1,6 @@
 """pytest configuration of the repository root (plain ``pytest`` collects
-``tests``, ``README.md`` and, for their doctests, the modules of
-``python/thelen``: pyproject.toml [tool.pytest.ini_options]).
+``tests``, ``README.md``, the pages of ``docs/`` and, for their doctests,
+the modules of ``python/thelen``: pyproject.toml [tool.pytest.ini_options]).
 
 A module of the package that needs an optional extra is not imported for
 its doctests where that extra is missing, so that plain ``pytest`` works
@@ -51,3 +51,7 @@ def _ignored() -> list[str]:
 
 
 collect_ignore = _ignored()
+
+# the documentation's scripts (docs/make_figures.py, docs/griffe_docstrings.py)
+# are tools of `make docs`, not modules with doctests (tests/test_docs.py tests them)
+collect_ignore_glob = ["docs/*.py"]

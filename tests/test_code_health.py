@@ -114,8 +114,8 @@ def test_the_dev_extra_holds_every_extra():
 
 def test_plain_pytest_runs_what_make_test_runs():
     ini = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
-    assert ini["testpaths"] == ["tests", "README.md", "python/thelen"]
-    assert "--doctest-modules" in ini["addopts"] and "--doctest-glob=README.md" in ini["addopts"]
+    assert ini["testpaths"] == ["tests", "README.md", "docs", "python/thelen"]
+    assert "--doctest-modules" in ini["addopts"] and "--doctest-glob=*.md" in ini["addopts"]
     make = (ROOT / "Makefile").read_text()
     recipe = make.split("test-python: setup\n")[1].split("\n\n")[0]
     assert recipe.strip().endswith("pytest -q")
