@@ -62,7 +62,10 @@ plugins:
             show_source: false
             show_root_heading: true
             show_root_full_path: true
-            show_signature_annotations: true
+            # the annotations are mostly Any: the docstrings' Parameters give the types
+            show_signature_annotations: false
+            # public names only: a module's __all__ where it has one, else no _names
+            filters: public
             separate_signature: true
             members_order: source
             merge_init_into_class: true

@@ -12,6 +12,8 @@ Parameters section as more parameters. So, before griffe parses a docstring:
   it as code, as it does every Examples section);
 * any other run of ``>>>`` lines (with its output, up to a blank line) is
   fenced as a ``pycon`` block, at its own indentation;
+* a plain paragraph after a Returns (Yields, Raises, ...) section is put
+  under a Notes heading, instead of being read as more returned types;
 * ``:func:`~thelen.x.y``` and the other roles become inline code (``y``
   with a tilde, the full name without).
 
@@ -27,6 +29,8 @@ import griffe
 
 _ROLE = re.compile(r":(?:py:)?(?:func|class|mod|meth|attr|data|obj|exc|const|term|ref):`(~?)([^`]+)`")
 _FREE = {"examples", "notes", "references", "see also", "warnings"}
+# sections of "type" lines with indented descriptions: a paragraph after one is not another entry
+_TYPED = {"returns", "yields", "raises", "warns", "receives"}
 
 
 def _role(m: re.Match) -> str:
@@ -44,6 +48,10 @@ def rewrite(text: str) -> str:
         if i + 1 < len(lines) and line.strip() and re.fullmatch(r"\s*-{3,}\s*", lines[i + 1]) and not line.lstrip().startswith(">>>"):
             section = line.strip().lower()
         stripped = line.lstrip()
+        if (section in _TYPED and i > 0 and not lines[i - 1].strip() and line[:1].strip() and " " in line.strip()
+                and not re.match(r"\w+\s*:\s", line) and not (i + 1 < len(lines) and re.fullmatch(r"\s*-{3,}\s*", lines[i + 1]))):
+            out += ["Notes", "-----"]
+            section = "notes"
         in_fence = sum(1 for x in out if x.lstrip().startswith("```")) % 2 == 1
         if stripped.startswith(">>>") and not in_fence:
             indent = line[: len(line) - len(stripped)]
