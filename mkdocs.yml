@@ -23,6 +23,7 @@ site_dir: site
 # the figures' script and the docstrings' extension are not pages
 exclude_docs: |
   make_figures.py
+  make_parameters.py
   griffe_docstrings.py
 
 theme:
@@ -97,6 +98,7 @@ nav:
   - API reference:
       - api/index.md
       - thelen: api/thelen.md
+      - Muscle parameters: api/parameters.md
       - thelen.io: api/io.md
       - Sweeps: api/sweeps.md
       - thelen.jax and thelen.fit: api/jax.md

@@ -139,3 +139,8 @@ def test_an_example_in_prose_is_fenced_and_roles_become_code(rewrite):
 def test_a_paragraph_after_returns_is_a_note(rewrite):
     out = rewrite("Returns\n-------\nSimulationResult\n\nWith a trial, the same.\n")
     assert out == "Returns\n-------\nSimulationResult\n\nNotes\n-----\nWith a trial, the same.\n"
+
+
+def test_the_parameter_page_is_the_cores_table():
+    make = runpy.run_path(str(DOCS / "make_parameters.py"))
+    assert (DOCS / "api" / "parameters.md").read_text() == make["page"](), "run python docs/make_parameters.py"
