@@ -62,7 +62,7 @@ test-python: setup
 
 # both linters run (so that one run shows every finding), then it fails if
 # either did; examples/ is checked once it exists
-LINT_PATHS := python tests benchmarks docs/make_figures.py docs/make_parameters.py docs/griffe_docstrings.py $(wildcard examples)
+LINT_PATHS := python tests benchmarks docs/make_figures.py docs/make_parameters.py docs/griffe_docstrings.py docs/hooks.py $(wildcard examples)
 lint: $(VENV)/.deps-test
 	@rc=0; \
 	echo "ruff check $(LINT_PATHS)"; $(VENV)/bin/ruff check $(LINT_PATHS) || rc=1; \

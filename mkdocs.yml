@@ -25,6 +25,11 @@ exclude_docs: |
   make_figures.py
   make_parameters.py
   griffe_docstrings.py
+  hooks.py
+
+# GitHub-style lists right after a paragraph line (docs/hooks.py)
+hooks:
+  - docs/hooks.py
 
 theme:
   name: material

@@ -15,10 +15,10 @@ PAGE = Path(__file__).resolve().parent / "api" / "parameters.md"
 
 
 def _table(info) -> list[str]:
-    rows = ["| field | symbol | unit | default | valid | meaning |", "|---|---|---|---:|---|---|"]
+    rows = ["| field | symbol | default | valid | meaning |", "|---|---|---|---|---|"]
     for name, f in info.items():
-        default = f"{f.default:.10g}"
-        rows.append(f"| `{name}` | {f.symbol} | {f.unit or '-'} | {default} | {f.expected} | {f.description} |")
+        unit = f" {f.unit}" if f.unit else ""
+        rows.append(f"| `{name}` | {f.symbol} | {f.default:.10g}{unit} | {f.expected} | {f.description} |")
     return rows
 
 
@@ -30,7 +30,7 @@ def page() -> str:
         "",
         "Every field of `thelen.MuscleParams` (opensim2) and `thelen.MuscleParams4`",
         "(opensim4): the keyword of the constructor, its symbol in the formulation's",
-        "document, its unit, its default, the values it accepts (anything else is a",
+        "document, its default with its unit, the values it accepts (anything else is a",
         "`ParameterError` naming the field) and what it is. Written from the core's",
         "own table by `docs/make_parameters.py`; the equations are in",
         "[docs/model.md](../model.md) §1 and [docs/opensim4.md](../opensim4.md) §1.",

@@ -144,3 +144,9 @@ def test_a_paragraph_after_returns_is_a_note(rewrite):
 def test_the_parameter_page_is_the_cores_table():
     make = runpy.run_path(str(DOCS / "make_parameters.py"))
     assert (DOCS / "api" / "parameters.md").read_text() == make["page"](), "run python docs/make_parameters.py"
+
+
+def test_a_list_right_after_a_paragraph_gets_its_blank_line():
+    hooks = runpy.run_path(str(DOCS / "hooks.py"))
+    md = "Notation:\n- a\n- b\n\n```\nx:\n- not a list\n```\n| t |\n- after a table\n  - nested\ntext\n1. one\n"
+    assert hooks["blank_before_lists"](md) == ("Notation:\n\n- a\n- b\n\n```\nx:\n- not a list\n```\n| t |\n- after a table\n  - nested\ntext\n\n1. one\n")
