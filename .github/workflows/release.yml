@@ -5,8 +5,9 @@
 # the wheels are built and kept as the run's artifacts, nothing is published).
 # Before tagging: update CHANGELOG.md and the version in Cargo.toml
 # ([workspace.package]; the wheel takes it from there), see docs/development.md.
-# Publishing uses PyPI's trusted publishing (this repository and workflow
-# registered as a publisher of the `thelen` project on PyPI; no token stored).
+# Publishing uses PyPI's trusted publishing (this repository, this workflow
+# and the environment `pypi` registered as a publisher of the `thelen`
+# project on PyPI; no token is stored).
 #
 # What is built (abi3: one wheel per platform serves CPython >= 3.11):
 #   Linux   x86_64, aarch64   manylinux2014 (glibc >= 2.17), in the manylinux containers
