@@ -33,6 +33,8 @@ hooks:
 
 theme:
   name: material
+  # the system's fonts: the site makes no request to a font service (it reads offline)
+  font: false
   features:
     - navigation.sections
     - navigation.indexes
