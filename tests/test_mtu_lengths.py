@@ -179,7 +179,7 @@ def test_quiet_no_opensim_log_and_the_level_kept(opensim, tmp_path, monkeypatch,
 
 
 def test_cli_three_commands_mtu_lengths_simulate_compare(opensim, tmp_path):
-    """The README's flow: kinematics -> lengths and speeds -> simulation -> comparison with OpenSim's states."""
+    """The flow of docs/workflow.md: kinematics -> lengths and speeds -> simulation -> comparison with OpenSim's states."""
     lengths, speeds, out = tmp_path / "lengths.sto", tmp_path / "speeds.sto", tmp_path / "out.sto"
     res = run("mtu-lengths", MODEL, MOT, "-o", lengths, "--speed-output", speeds)
     assert res.exit_code == 0, res.output
