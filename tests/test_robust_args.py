@@ -7,6 +7,7 @@ close together for double precision."""
 from __future__ import annotations
 
 import math
+import re
 import warnings
 
 import numpy as np
@@ -223,3 +224,70 @@ def test_kshape_passive_beyond_exp_overflow_is_refused():
     with pytest.raises(ValueError, match=r"passive_force_length: kshape_passive must be in \(0, 709.78"):
         curves.passive_force_length(585.0, 584.0, 710.0)
     assert np.isfinite(curves.passive_force_length(1.0, 0.6, 709.0))
+
+
+# -- reliability at the edges of scale (docs/reliability.md) --------------------------------------
+@pytest.mark.parametrize("cls,field,value,words", [
+    (MuscleParams4, "optimal_fiber_length", 5e-324, "a normal double"),  # was: the equilibrium never returned
+    (MuscleParams, "tendon_slack_length", 1e-310, "a normal double"),
+    (MuscleParams, "activation_time_constant", 5e-324, "a normal double"),  # was: activation_rate = inf
+    (MuscleParams4, "fmax_tendon_strain", 1e-12, ">= 1e-9"),  # was: a hang at mtu_length=1e300
+    (MuscleParams, "fmax_muscle_strain", 1e-15, ">= 1e-9"),
+    (MuscleParams4, "kshape_passive", 1e-17, ">= 1e-8"),  # was: accepted, then every state an "active" underflow
+    (MuscleParams, "kshape_passive", 1e-17, ">= 1e-8"),
+])
+def test_parameters_the_curves_cannot_be_computed_with_are_refused(cls, field, value, words):
+    with pytest.raises(thelen.errors.ParameterError, match=re.escape(f"{cls.__name__}.{field} must be {words}")) as info:
+        cls(**{field: value})
+    assert info.value.field == field and info.value.value == value
+    # the core refuses them too, with the same words (they come from its table)
+    assert words in thelen.params.FIELD_INFO_OPENSIM4[field].floor_expected or words.startswith("a normal")
+
+
+def test_the_floors_keep_every_default_and_ordinary_value():
+    for cls in (MuscleParams, MuscleParams4):
+        cls(fmax_tendon_strain=1e-9, fmax_muscle_strain=1e-9, kshape_passive=1e-8, pennation_angle_at_optimal=0.0)
+
+
+@pytest.mark.parametrize("params,lmt", [
+    (MuscleParams4(), 1e300), (MuscleParams(), 1e300), (MuscleParams4(optimal_fiber_length=1e-300), 0.3),
+    (MuscleParams(optimal_fiber_length=1e-300), 0.3), (MuscleParams4(kshape_active=1e-6), 0.35),
+])
+def test_the_exact_equilibrium_ends_in_a_result_inside_the_domain_or_an_error(params, lmt):
+    # was: a hang for opensim4 (the scan stepped 0.05 l0 at a time to 1e300 m), or a fiber length evaluate refused
+    try:
+        lm = thelen.equilibrium_fiber_length(params, 0.5, lmt)
+    except thelen.EquilibriumError as e:
+        assert "no isometric fiber length" in str(e)
+    else:
+        out = thelen.evaluate(params, 0.5, lm, lmt)
+        assert all(np.isfinite(out[k]).all() for k in out)
+
+
+def test_opensim_initialisation_outside_the_domain_is_an_equilibrium_error():
+    # was: 0.0 m for an unpennated muscle (with only a warning), and 73,260 m for a 0.17 m unit
+    with pytest.raises(thelen.EquilibriumError, match="outside the model's domain"):
+        thelen.equilibrium_fiber_length(MuscleParams4(), 0.5, 0.17, method="opensim")
+
+
+def test_a_non_finite_quantity_is_no_success():
+    # was: success=True with tendon_force = inf
+    r = thelen.simulate(MuscleParams(max_isometric_force=1e308), np.linspace(0, 0.1, 11), 1.0, 0.4, on_failure="return")
+    assert not r.success and "tendon_force" in r.status[0]
+    with pytest.raises(thelen.InputError, match="tendon_force must be finite") as info:
+        thelen.evaluate(MuscleParams(max_isometric_force=1e308), 1.0, 0.1, 0.4)
+    assert info.value.field == "tendon_force"
+    with pytest.raises(thelen.InputError, match="tendon_force must be finite"):
+        thelen.evaluate(MuscleParams4(max_isometric_force=1e308), 1.0, 0.1, 0.4)
+    # a result that is a success is finite throughout
+    ok = thelen.simulate(P, np.linspace(0, 0.1, 11), 1.0, 0.3)
+    assert ok.success and all(np.isfinite(ok[k]).all() for k in ok)
+
+
+def test_derivatives_refuse_what_evaluate_refuses():
+    # was: (10.0, -1731.2) for a state evaluate refuses (the active force-length underflows at 20 l0)
+    with pytest.raises(thelen.InputError, match="active force-length") as ev:
+        thelen.evaluate(P, 0.4, 2.0, 2.2, excitation=0.5)
+    with pytest.raises(thelen.InputError, match="active force-length") as de:
+        thelen.derivatives(P, 0.5, 0.4, 2.0, 2.2)
+    assert (ev.value.field, ev.value.value) == (de.value.field, de.value.value) == ("fiber_length", 2.0)

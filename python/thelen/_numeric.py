@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["real_array", "shown_value"]
+__all__ = ["real_array", "refuse_bool", "shown_value"]
 
 _REAL_KINDS = "fiub"  # float, signed and unsigned int, bool
 _FLOAT_MAX = float(np.finfo(np.float64).max)
@@ -38,6 +38,12 @@ def shown_value(value: Any, limit: int = 60) -> str:
         text = f"<{type(value).__name__}>"
     text = " ".join(text.split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def refuse_bool(name: str, value: Any) -> None:
+    """An InputError where ``value`` is a bool (or an array of them) and a number is meant (``True`` is no 1 s step)."""
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, np.ndarray) and value.dtype.kind == "b"):
+        raise _bad(name, f"got the bool value {shown_value(value)}", "a real number, not a bool")
 
 
 def _bad(name: str, what: str, expected: str) -> InputError:

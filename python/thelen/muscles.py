@@ -34,6 +34,8 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._broadcast import as_params, check_threads, column, param_columns
+from ._numeric import real_array, refuse_bool, shown_value
+from .errors import InputError
 from .simulation import SIM_OUTPUTS_OF, check_options, equilibrium_fiber_length
 
 __all__ = ["Muscles"]
@@ -127,8 +129,8 @@ class Muscles:
         unknown = [k for k in outputs if k not in known]
         if unknown or not outputs:
             raise ValueError(f"outputs: {unknown or 'none'} are not quantities of a {params.formulation} muscle; they are {', '.join(known)}")
-        if not (isinstance(time, (int, float, np.floating, np.integer)) and math.isfinite(time)):
-            raise ValueError(f"time must be a finite number (s), got {time!r}")
+        if isinstance(time, (bool, np.bool_)) or not (isinstance(time, (int, float, np.floating, np.integer)) and math.isfinite(time)):
+            raise InputError(f"time must be a finite number (s), got {shown_value(time)}", field="time", expected="a finite number (s)")
         self.params = params
         self.names = list(names) if names is not None else None
         self.outputs = tuple(outputs)
@@ -193,8 +195,8 @@ class Muscles:
         a = self._core.activation if activation is None else self._column("activation", activation, n)
         lm = self._core.fiber_length if fiber_length is None else self._column("fiber_length", fiber_length, n)
         t = self._core.time if time is None else time
-        if not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
-            raise ValueError(f"time must be a finite number (s), got {t!r}")
+        if isinstance(t, (bool, np.bool_)) or not (isinstance(t, (int, float, np.floating, np.integer)) and math.isfinite(t)):
+            raise InputError(f"time must be a finite number (s), got {shown_value(t)}", field="time", expected="a finite number (s)")
         self._core.set_state(a, lm, float(t))
 
     def reset(self, mtu_length: Any = None, activation: Any = None, time: float | None = None) -> None:
@@ -255,10 +257,8 @@ class Muscles:
     # -- helpers -------------------------------------------------------------------------
     @staticmethod
     def _column(name: str, x: Any, n: int) -> np.ndarray:
-        try:
-            arr = np.asarray(x, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: expected a real number or {n} of them, got {x!r}") from None
+        refuse_bool(name, x)
+        arr = real_array(name, x, f"a real number or {n} of them")  # InputError for 10**400, strings, None, complex
         if arr.ndim > 1 or (arr.ndim == 1 and arr.size not in (1, n)):
             raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
         return np.ascontiguousarray(np.broadcast_to(arr.reshape(-1) if arr.ndim else arr, (n,)), dtype=np.float64)

@@ -68,6 +68,10 @@ class FieldInfo(NamedTuple):
     hi: float
     hi_open: bool
     expected: str
+    #: the smallest magnitude of a non-zero value (no subnormal value; more where the curves need it)
+    floor: float = 2.2250738585072014e-308
+    #: the floor in words (it completes "must be ...")
+    floor_expected: str = ""
 
     def contains(self, v: Any) -> Any:
         """Whether ``v`` (a number or array) is in the range (elementwise; NaN never is)."""
@@ -99,6 +103,11 @@ def _rules(info: dict[str, FieldInfo]) -> dict[str, tuple[Any, str]]:
 
 _RULES: dict[str, tuple[Any, str]] = _rules(FIELD_INFO)
 
+#: The core's floor of each field (the same in every formulation): (floor, words); docs/reliability.md.
+_FLOORS: dict[str, tuple[float, str]] = {
+    k: (f.floor, f.floor_expected) for info in (FIELD_INFO_OPENSIM4, FIELD_INFO) for k, f in info.items()
+}
+
 
 def _field_error(cls: type, name: str, arr: np.ndarray, bad: np.ndarray, expected: str) -> ParameterError:
     """The ParameterError of the first ``bad`` value of field ``name``."""
@@ -117,6 +126,10 @@ def _check_field(cls: type[BaseParams], name: str, value: Any) -> np.ndarray:
     good = np.asarray(ok(arr))
     if not good.all():
         raise _field_error(cls, name, arr, ~good, what)
+    floor, floor_what = _FLOORS.get(name, (FieldInfo._field_defaults["floor"], ""))
+    small = (arr != 0) & (np.abs(arr) < floor)
+    if small.any():  # a subnormal value, or one the curves cannot be computed with
+        raise _field_error(cls, name, arr, small, floor_what)
     arr = arr.copy()
     arr.flags.writeable = False
     return arr

@@ -38,7 +38,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .params import BaseParams
+from ._broadcast import check_result_size
+from ._numeric import shown_value
+from .params import FIELD_INFO_OPENSIM4, BaseParams
 from .errors import InputError, ParameterError
 
 __all__ = ["uniform", "normal", "latin_hypercube", "parse_spread", "SAMPLERS"]
@@ -102,7 +104,9 @@ def _base(base: Any) -> BaseParams:
 
 def _n(n: Any) -> int:
     if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1):
-        raise _bad("n", f"n: the number of sets must be an integer >= 1, got {n!r}")
+        raise _bad("n", f"n: the number of sets must be an integer >= 1, got {shown_value(n)}")
+    # a MemoryError naming n before any draw (not NumPy's "maximum allowed dimension exceeded")
+    check_result_size(2 * len(FIELD_INFO_OPENSIM4) * int(n), f"n = {shown_value(n)} parameter sets")
     return int(n)
 
 

@@ -134,11 +134,17 @@ def equilibrium_fiber_length(
         out, status, iterations = _core.equilibrium_opensim(
             param_columns(params, shape), cols["activation"], cols["mtu_length"], cols["mtu_speed"], n, check_threads(threads)
         )
-        failed = np.flatnonzero(status == 2)
+        failed = np.flatnonzero(status >= 2)
         if failed.size:
             i = int(failed[0])
             index = tuple(int(j) for j in np.unravel_index(i, shape)) if shape else None
             where = f" at index {index}" if shape else ""
+            if status[i] == 3:  # it ended at a fiber length evaluate refuses (zero, or a negative tendon)
+                raise EquilibriumError(
+                    f"OpenSim's initialisation ended outside the model's domain{where} (a fiber length of zero or a "
+                    f"negative tendon length; {failed.size} of {n} failed)",
+                    index=index, reason="the initialisation ended at a fiber length outside the model's domain",
+                )
             raise EquilibriumError(
                 f"OpenSim's initialisation found no equilibrium fiber length{where} in {int(iterations[i])} iterations "
                 f"({failed.size} of {n} failed): OpenSim 4.6 throws MuscleCannotEquilibrate there",

@@ -113,6 +113,12 @@ fn size(n: usize) -> (bool, bool) {
     (n >= LONG_CALL, n <= batch::CHUNK)
 }
 
+/// (long, serial) for `run`, for `n` equilibria: interruptible from 512 on
+/// (a search may take up to its scan bound, 1e5 evaluations).
+fn equilibrium_size(n: usize) -> (bool, bool) {
+    (n >= 512, 4 * n <= batch::CHUNK)
+}
+
 /// The state columns of a call, each checked to fit `n`.
 fn state_columns<'a>(
     activation: &'a Arr<'_>,
@@ -381,15 +387,15 @@ fn force_velocity_inverse<'py>(
 }
 
 /// One row of a parameter table for Python: (name, symbol, unit,
-/// description, default, (lo, lo_open, hi, hi_open, expected)).
-type ParamRow = (&'static str, &'static str, &'static str, &'static str, f64, (f64, bool, f64, bool, &'static str));
+/// description, default, (lo, lo_open, hi, hi_open, expected, floor, floor_expected)).
+type ParamRow = (&'static str, &'static str, &'static str, &'static str, f64, (f64, bool, f64, bool, &'static str, f64, &'static str));
 
 fn param_table(table: &[thelen::params::Field]) -> Vec<ParamRow> {
     table
         .iter()
         .map(|f| {
             let r = &f.range;
-            (f.name, f.symbol, f.unit, f.description, f.default, (r.lo, r.lo_open, r.hi, r.hi_open, r.expected))
+            (f.name, f.symbol, f.unit, f.description, f.default, (r.lo, r.lo_open, r.hi, r.hi_open, r.expected, f.floor, f.floor_expected))
         })
         .collect()
 }
@@ -470,7 +476,7 @@ fn equilibrium<'py>(
         {
             let mut v = out.readwrite();
             let s = v.as_slice_mut().expect("fresh array");
-            run(py, threads, size(4 * n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(|e| batch_error(py, e))?;
+            run(py, threads, equilibrium_size(n), |c| batch::equilibrium_many::<M>(&pc, a, lmt, s, c))?.map_err(|e| batch_error(py, e))?;
         }
         Ok(out)
     })
@@ -499,7 +505,7 @@ fn equilibrium_opensim<'py>(
         let mut v = out.readwrite();
         let mut rows = rows_of(&mut v, n).into_iter();
         if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
-            run(py, threads, size(4 * n), |c| batch::opensim_equilibrium_many(&pc, a, lmt, vmt, sf, ss, si, c))?
+            run(py, threads, equilibrium_size(n), |c| batch::opensim_equilibrium_many(&pc, a, lmt, vmt, sf, ss, si, c))?
                 .map_err(|e| batch_error(py, e))?;
         }
     }

@@ -4,7 +4,7 @@
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyFloat};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyString};
 use thelen::batch::{self, Column, ParamColumns};
 use thelen::simulate::{Options, Stats};
 use thelen::stepper::{Muscles, StepError};
@@ -36,6 +36,22 @@ macro_rules! each {
     };
 }
 
+/// Whether a step of `dt` may take long (more than about 1e5 step attempts
+/// in all at the muscles' next step sizes `h`, 1e-5 s where not chosen
+/// yet): it then runs interruptibly, Ctrl-C raising KeyboardInterrupt
+/// within 0.2 s (docs/reliability.md); a short step runs on this thread.
+fn long_step(dt: f64, h: &[f64]) -> bool {
+    const ATTEMPTS: f64 = 1e5;
+    let mut attempts = 0.0;
+    for &hi in h {
+        attempts += dt / if hi > 0.0 { hi } else { 1e-5 };
+        if !(attempts <= ATTEMPTS) {
+            return true;
+        }
+    }
+    false
+}
+
 /// An input of a step: a float, or a float64 array of one value per muscle
 /// (read in place when contiguous, else copied: a column of a 2-D array).
 enum Input<'py> {
@@ -58,6 +74,38 @@ impl Input<'_> {
     }
 }
 
+/// An `InputError` (thelen.errors) about argument `name`.
+fn input_error(py: Python<'_>, name: &str, message: String, expected: &str) -> PyErr {
+    let make = || -> PyResult<PyErr> {
+        let kw = PyDict::new(py);
+        kw.set_item("field", name)?;
+        kw.set_item("expected", expected)?;
+        let e = py.import("thelen.errors")?.getattr("InputError")?.call((message,), Some(&kw))?;
+        Ok(PyErr::from_value(e))
+    };
+    make().unwrap_or_else(|e| e)
+}
+
+/// Whether `obj` is a bool (Python's, NumPy's, or an array of them): refused where a number is meant.
+fn is_bool(obj: &Bound<'_, PyAny>) -> bool {
+    obj.is_instance_of::<PyBool>() || obj.getattr("dtype").and_then(|d| d.getattr("kind")).is_ok_and(|k| k.extract::<String>().is_ok_and(|k| k == "b"))
+}
+
+/// A real number argument (a float, an int, a NumPy scalar; not a bool, a string, None).
+fn number(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
+    if let Ok(f) = obj.cast::<PyFloat>() {
+        return Ok(f.value());
+    }
+    let shown = || obj.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+    if is_bool(obj) {
+        return Err(input_error(py, name, format!("{name}: got the bool {}; expected a real number", shown()), "a real number"));
+    }
+    if obj.is_instance_of::<PyString>() || obj.is_none() || obj.is_instance_of::<pyo3::types::PyComplex>() {
+        return Err(input_error(py, name, format!("{name}: got {} ({}); expected a real number", shown(), obj.get_type().name()?), "a real number"));
+    }
+    obj.extract::<f64>().map_err(|e| input_error(py, name, format!("{name}: got {}: {e}; expected a real number", shown()), "a real number"))
+}
+
 fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Input<'py>> {
     if let Ok(f) = obj.cast::<PyFloat>() {
         return Ok(Input::Scalar([f.value()]));
@@ -70,11 +118,14 @@ fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<
         // SAFETY: only read, while the interpreter is held (nothing else runs to change it).
         return Ok(Input::Copied(unsafe { a.as_array() }.iter().copied().collect()));
     }
+    if is_bool(obj) {
+        return Err(input_error(py, name, format!("{name}: got a bool; expected a real number or an array of real numbers"), "a real number"));
+    }
     // anything else array-like (ints, lists, 0-d arrays, other dtypes), through NumPy
     let np = py.import("numpy")?;
     let arr = np
         .call_method1("asarray", (obj, "float64"))
-        .map_err(|_| PyValueError::new_err(format!("{name}: expected a real number or an array of real numbers")))?;
+        .map_err(|_| input_error(py, name, format!("{name}: expected a real number or an array of real numbers"), "a real number or an array of real numbers"))?;
     let arr = np.call_method1("ascontiguousarray", (arr,))?;
     let ndim: usize = arr.getattr("ndim")?.extract()?;
     match ndim {
@@ -168,12 +219,13 @@ impl Stepper {
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        dt: f64,
+        dt: &Bound<'py, PyAny>,
         excitation: &Bound<'py, PyAny>,
         mtu_length: &Bound<'py, PyAny>,
         mtu_speed: Option<&Bound<'py, PyAny>>,
         out: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let dt = number(py, dt, "dt")?;
         let zero; // made only when mtu_speed is left out (the lean path allocates nothing)
         let mtu_speed = match mtu_speed {
             Some(v) => v,
@@ -217,7 +269,11 @@ impl Stepper {
         let flat = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
         let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
         let serial = batch::simulate_is_serial(n);
-        let result = if threads == Some(1) || (threads.is_none() && n <= SERIAL_STEP) {
+        let here = threads == Some(1) || (threads.is_none() && n <= SERIAL_STEP);
+        let result = if long_step(dt, each!(&*inner, m, M => m.h_next())) {
+            // maybe long (a large dt for the step sizes): interruptible by Ctrl-C (`run`)
+            run(py, threads, (true, here || serial), |c| each!(inner, m, M => { m.serial = here; m.step(dt, u, l, v, outputs, &mut rows, c) }))?
+        } else if here {
             // one thread asked for, or too few muscles for a step to be worth sharing (handing
             // it to a pool and back costs more than it saves: 92 muscles at 1 ms, 50 vs 57 ms
             // for 1 s): done here, on this thread

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::error::ThelenError;
-use crate::formulation::{Formulation, MAX_OUTPUTS};
+use crate::formulation::{accepted_equilibrium, Formulation, MAX_OUTPUTS};
 use crate::simulate;
 
 /// Entries per parallel task.
@@ -252,7 +252,7 @@ pub fn initial_state<M: Formulation>(job: &Job<M>, t0: f64) -> Result<[f64; 2], 
         job.initial[0]
     };
     let lm = if job.initial[1].is_nan() {
-        job.muscle.equilibrium(a, job.inputs.mtu_length.value(t0))?
+        job.muscle.checked_equilibrium(a, job.inputs.mtu_length.value(t0))?
     } else {
         job.initial[1]
     };
@@ -370,6 +370,10 @@ pub fn simulate_some<M: Formulation>(
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
         for (j, &t) in t_out.iter().enumerate() {
+            if j % 64 == 0 && cancelled(cancel) {
+                // Ctrl-C: the results are dropped, the rest is not worth computing
+                return Some(ThelenError::Interrupted);
+            }
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
             let (u, _) = exc.at_sorted(t, &mut cu);
             let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
@@ -392,7 +396,8 @@ pub fn simulate_some<M: Formulation>(
         let mut source = Shared { jobs, next: &next, t0: t_out[0] };
         let mut done = Vec::new();
         simulate::simulate_from(&mut source, t_out, cancel, |i, sol| {
-            let failure = write_row(i, &jobs[i], &sol);
+            // an interrupted muscle's rows are not written (the call raises KeyboardInterrupt)
+            let failure = if cancelled(cancel) { Some(ThelenError::Interrupted) } else { write_row(i, &jobs[i], &sol) };
             // a result outside the domain is earlier than an integration failure (the states are NaN after that)
             let st = match failure {
                 Some(e) => Err(e),
@@ -461,6 +466,10 @@ pub fn equilibrium_many<M: Formulation>(
         let mut res: [Result<f64, ThelenError>; GROUP] = std::array::from_fn(|_| Ok(f64::NAN));
         let mut g = start;
         while g < end {
+            if cancelled(cancel) {
+                // a search may take up to its scan bound: Ctrl-C is checked every group too
+                return Err((g, ThelenError::Interrupted));
+            }
             let k = GROUP.min(end - g);
             for j in 0..k {
                 if !uniform {
@@ -485,7 +494,8 @@ pub fn equilibrium_many<M: Formulation>(
 /// OpenSim 4.6's initialisation (`opensim4::equilibrium::opensim_equilibrium`)
 /// of `n` (activation, muscle-tendon length, speed) triples: the fiber
 /// length (NaN where it failed), the status (0 converged, 1 minimum length,
-/// 2 failed) and the iterations of each.
+/// 2 failed, 3 ended outside the model's domain: a fiber length that
+/// `evaluate` refuses) and the iterations of each.
 pub fn opensim_equilibrium_many(
     params: &ParamColumns,
     activation: Column,
@@ -511,14 +521,20 @@ pub fn opensim_equilibrium_many(
         for i in start..end {
             let m: Muscle = params.muscle_at::<Muscle>(i, &mut cache);
             let e = opensim_equilibrium(&m, activation.at(i), mtu_length.at(i), mtu_speed.at(i));
-            let code = match e.status {
+            let mut code = match e.status {
                 OpenSimStatus::Converged => 0.0,
                 OpenSimStatus::MinimumLength => 1.0,
                 OpenSimStatus::Failed => 2.0,
             };
+            let mut lm = e.fiber_length;
+            // an end outside the model's domain (a zero fiber, a negative tendon) is no result
+            if code < 2.0 && accepted_equilibrium(&m, activation.at(i), mtu_length.at(i), lm).is_err() {
+                code = 3.0;
+                lm = f64::NAN;
+            }
             // SAFETY: index i < n belongs to this chunk only.
             unsafe {
-                *outs[0].0.add(i) = e.fiber_length;
+                *outs[0].0.add(i) = lm;
                 *outs[1].0.add(i) = code;
                 *outs[2].0.add(i) = e.iterations as f64;
             }

@@ -110,6 +110,12 @@ pub trait Formulation: Copy + Debug + Send + Sync + 'static {
 
     /// The isometric fiber length (the documented rule of each formulation).
     fn equilibrium(&self, activation: f64, mtu_length: f64) -> Result<f64, ThelenError>;
+    /// [`Formulation::equilibrium`], checked to be a state that
+    /// [`Formulation::evaluate`] accepts with every quantity finite
+    /// ([`accepted_equilibrium`]): what every caller reports or starts from.
+    fn checked_equilibrium(&self, activation: f64, mtu_length: f64) -> Result<f64, ThelenError> {
+        self.equilibrium(activation, mtu_length).and_then(|lm| accepted_equilibrium(self, activation, mtu_length, lm))
+    }
     /// [`Formulation::equilibrium`] of several problems (`muscles` of
     /// length 1: shared by all); a formulation may solve them side by side.
     fn equilibrium_group(
@@ -124,7 +130,7 @@ pub trait Formulation: Copy + Debug + Send + Sync + 'static {
             } else {
                 &muscles[j]
             };
-            *o = m.equilibrium(activation[j], mtu_length[j]);
+            *o = m.checked_equilibrium(activation[j], mtu_length[j]);
         }
     }
 
@@ -144,6 +150,39 @@ pub trait LaneKernel<const L: usize, M>: Copy + Default {
     /// The state derivatives and switching functions of every lane at
     /// excitation `u`, state `y` = (a, lM), muscle-tendon length and speed.
     fn rates(&self, u: &[f64; L], y: &[[f64; L]; 2], lmt: &[f64; L], vmt: &[f64; L]) -> Rates<L>;
+}
+
+/// A fiber length `lm` an equilibrium solver found, if the state
+/// (`activation`, `lm`, `mtu_length`) is one [`Formulation::evaluate`]
+/// accepts with every quantity finite; else `NoEquilibrium` saying why
+/// (docs/reliability.md: an equilibrium is a result only inside the domain).
+pub fn accepted_equilibrium<M: Formulation>(m: &M, activation: f64, mtu_length: f64, lm: f64) -> Result<f64, ThelenError> {
+    let mut out = [0.0; MAX_OUTPUTS];
+    let checked = M::check_state(activation, lm, mtu_length, None, 0.0)
+        .and_then(|_| m.evaluate(activation, lm, mtu_length, f64::NAN, 0.0, &mut out));
+    match checked {
+        Ok(()) => Ok(lm),
+        Err(e) => Err(ThelenError::NoEquilibrium {
+            reason: format!("the isometric fiber length found, {lm:?} m, is outside the model's domain ({e})"),
+        }),
+    }
+}
+
+/// The first output quantity that is not finite, as an error naming it
+/// (`InvalidInput` with the quantity's name as its field): a state whose
+/// result does not fit a double is no result (docs/reliability.md).
+/// `skip(k)`: output `k` may be non-finite by definition (documented).
+#[inline(always)]
+pub(crate) fn check_finite(names: &[&'static str], out: &[f64], skip: impl Fn(usize) -> bool) -> Result<(), ThelenError> {
+    if out[..names.len()].iter().all(|x| x.is_finite()) {
+        return Ok(());
+    }
+    for (k, (&name, &x)) in names.iter().zip(out.iter()).enumerate() {
+        if !x.is_finite() && !skip(k) {
+            return Err(bad(name, x, "finite (the state's result does not fit a double)"));
+        }
+    }
+    Ok(())
 }
 
 fn bad(field: &'static str, value: f64, expected: &'static str) -> ThelenError {

@@ -4,7 +4,7 @@
 //! `lanes` and `equilibrium`.
 
 use crate::error::ThelenError;
-use crate::formulation::{check_state_of, no_active_force, short_mtu, Formulation, LaneKernel};
+use crate::formulation::{accepted_equilibrium, check_finite, check_state_of, no_active_force, short_mtu, Formulation, LaneKernel};
 use crate::lanes::{MuscleLanes, Rates};
 use crate::muscle::{self, Muscle, OUTPUTS};
 use crate::params::{MuscleParams, FIELDS};
@@ -21,6 +21,18 @@ fn in_domain(o: &muscle::Outputs, lm: f64, lmt: f64) -> Result<(), ThelenError> 
         return Err(no_active_force(lm));
     }
     Ok(())
+}
+
+/// Every output finite, except those undefined by definition: F^CE and
+/// F_V at pennation pi/2 (`cos_pennation == 0`, docs/model.md §3), and the
+/// activation rate when no excitation was given (`u` NaN).
+#[inline(always)]
+fn finite(o: &muscle::Outputs, u: f64, out: &[f64]) -> Result<(), ThelenError> {
+    check_finite(&OUTPUTS, out, |k| match OUTPUTS[k] {
+        "contractile_force" | "force_velocity" => o.cos_pennation == 0.0,
+        "activation_rate" => u.is_nan(),
+        _ => false,
+    })
 }
 
 /// Check one state: the domain in which the equations of `docs/model.md` are defined.
@@ -74,7 +86,7 @@ impl Formulation for Muscle {
         let o = muscle::evaluate_muscle(self, a, lm, lmt, u, vmt);
         in_domain(&o, lm, lmt)?;
         out[..OUTPUTS.len()].copy_from_slice(&o.to_array());
-        Ok(())
+        finite(&o, u, out)
     }
     #[inline(always)]
     fn evaluate_integrated(&self, a: f64, lm: f64, lmt: f64, u: f64, vmt: f64, out: &mut [f64]) -> Result<(), ThelenError> {
@@ -87,7 +99,7 @@ impl Formulation for Muscle {
             o.norm_fiber_velocity = 0.0;
         }
         out[..OUTPUTS.len()].copy_from_slice(&o.to_array());
-        Ok(())
+        finite(&o, u, out)
     }
     /// The activation of the opensim2 model stays in [0, 1] (its rate
     /// points inward at both ends for u in [0, 1]); the integrator's
@@ -112,13 +124,17 @@ impl Formulation for Muscle {
             p.activation_time_constant,
             p.deactivation_time_constant,
         );
-        let (dl, tendon_length) = muscle::fiber_velocity_and_tendon_length(self, a, lm, lmt, vmt);
-        if tendon_length < 0.0 {
+        let k = muscle::fiber_kinetics(self, a, lm, lmt, vmt);
+        let dl = k.fiber_velocity;
+        if k.tendon_length < 0.0 {
             return Err(short_mtu(lmt));
         }
-        if !dl.is_finite() {
+        // evaluate's domain (`in_domain`): the fiber velocity finite, and the
+        // force-velocity multiplier F^CE / Fa where defined (off pennation pi/2)
+        if !dl.is_finite() || (!k.contractile_force.is_nan() && !(k.contractile_force / k.active_force).is_finite()) {
             return Err(no_active_force(lm));
         }
+        check_finite(&["activation_rate"], &[da], |_| false)?;
         Ok((da, dl))
     }
     fn equilibrium(&self, a: f64, lmt: f64) -> Result<f64, ThelenError> {
@@ -140,7 +156,9 @@ impl Formulation for Muscle {
             let mk = if ms.len() == 1 { ms } else { &ms[g..g + k] };
             solve_group(mk, &a[g..g + k], &l[g..g + k], &mut res[..k]);
             for j in 0..k {
-                out[g + j] = std::mem::replace(&mut res[j], none()).map(|e| e.fiber_length);
+                let m = if ms.len() == 1 { &ms[0] } else { &ms[g + j] };
+                out[g + j] = std::mem::replace(&mut res[j], none())
+                    .and_then(|e| accepted_equilibrium(m, a[g + j], l[g + j], e.fiber_length));
             }
             g += k;
         }

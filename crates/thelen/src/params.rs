@@ -83,7 +83,17 @@ pub struct Field {
     pub default: f64,
     /// The valid values (every value must also be finite).
     pub range: Range,
+    /// The smallest magnitude of a non-zero value: a double precision
+    /// computation of the curves must be possible (docs/reliability.md);
+    /// [`f64::MIN_POSITIVE`] (no subnormal value) unless the field needs more.
+    pub floor: f64,
+    /// The floor in words (completing "must be ...").
+    pub floor_expected: &'static str,
 }
+
+/// The floor of every field: subnormal values are refused (they carry
+/// fewer digits, and their reciprocals overflow to infinity).
+pub const NORMAL: &str = "a normal double (magnitude >= 2.2250738585072014e-308: a subnormal value loses its digits, and its reciprocal is infinite)";
 
 impl Field {
     /// Check a value of this field: finite, and in its range.
@@ -93,6 +103,8 @@ impl Field {
             "finite"
         } else if !self.range.contains(x) {
             self.range.expected
+        } else if x != 0.0 && x.abs() < self.floor {
+            self.floor_expected
         } else {
             return Ok(());
         };
@@ -126,8 +138,30 @@ pub const fn defaults<const N: usize>(table: &[Field; N]) -> [f64; N] {
 }
 
 const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
-    Field { name, symbol, unit, description, default, range }
+    Field { name, symbol, unit, description, default, range, floor: f64::MIN_POSITIVE, floor_expected: NORMAL }
 }
+
+impl Field {
+    /// This field with the smallest non-zero magnitude `floor` (`expected`: it in words).
+    pub const fn with_floor(self, floor: f64, expected: &'static str) -> Field {
+        Field { floor, floor_expected: expected, ..self }
+    }
+}
+
+/// The floor of `fmax_tendon_strain`: below it one ulp of tendon strain
+/// (2.2e-16) moves the tendon force by more than 1e-6 F_max (k_lin =
+/// 1.712 / eps_0^T), and the tendon curve is no longer computable.
+pub const TENDON_STRAIN_FLOOR: (f64, &str) =
+    (1e-9, ">= 1e-9 (below it one ulp of tendon strain moves the tendon force by more than 1e-6 of its maximum)");
+/// The floor of `fmax_muscle_strain`: below it one ulp of the normalized
+/// fiber length moves the passive curve's exponent by more than 1e-6 k_PE.
+pub const MUSCLE_STRAIN_FLOOR: (f64, &str) =
+    (1e-9, ">= 1e-9 (below it one ulp of fiber length moves the passive force-length by more than 1e-6 of kshape_passive)");
+/// The floor of `kshape_passive`: the passive curve divides by
+/// exp(k_PE) - 1, which keeps 8 digits only from 1e-8 on (it is 0, and
+/// the curve 0/0, below 1.1e-16).
+pub const KSHAPE_PASSIVE_FLOOR: (f64, &str) =
+    (1e-8, ">= 1e-8 (the passive force-length divides by exp(kshape_passive) - 1, which is 0 below 1.1e-16 and inexact below 1e-8)");
 
 /// `[0, pi/2)` rad: the pennation angle at the optimal fiber length.
 pub const PENNATION_RANGE: Range =
@@ -151,10 +185,13 @@ pub const TABLE: [Field; 15] = [
     field("deactivation_time_constant", "tau_deact", "s", "tau_deact, the deactivation time constant", 0.04, Range::POSITIVE),
     field("vmax", "Vmax", "l0/s", "the maximum contraction velocity at full activation (Vmax = Vmax0 + a (Vmax - Vmax0))", 10.0, Range::POSITIVE),
     field("vmax0", "Vmax0", "l0/s", "the maximum contraction velocity at zero activation", 5.0, Range::POSITIVE),
-    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.033, Range::POSITIVE),
-    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE),
+    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.033, Range::POSITIVE)
+        .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
+    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE)
+        .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
     field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.5, Range::POSITIVE),
-    field("kshape_passive", "kPE", "", "k^PE, the exponential shape factor of the passive force-length", 4.0, KSHAPE_PASSIVE_RANGE),
+    field("kshape_passive", "kPE", "", "k^PE, the exponential shape factor of the passive force-length", 4.0, KSHAPE_PASSIVE_RANGE)
+        .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
     field("damping", "damping", "", "xi, the passive damping of the inverse force-velocity", 0.05,
         Range { lo: 0.0, lo_open: false, hi: f64::INFINITY, hi_open: true, expected: ">= 0" }),
     field("af", "Af", "", "A_f, the force-velocity shape factor", 0.3, Range::POSITIVE),

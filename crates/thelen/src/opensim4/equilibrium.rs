@@ -55,6 +55,10 @@ use crate::error::ThelenError;
 pub const SCAN_STEP: f64 = 0.05;
 /// The most refinement iterations inside a bracket.
 pub const MAX_ITERATIONS: u32 = 200;
+/// The most scan steps (a guard, as `crate::equilibrium::MAX_SCAN_STEPS`:
+/// reached only for absurd muscle-tendon lengths, 5,000 optimal fiber
+/// lengths of scan; the search then ends in `NoEquilibrium`).
+pub const MAX_SCAN_STEPS: u32 = 100_000;
 
 /// The isometric fiber length, and whether the fiber clamp holds it at l_min.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -110,7 +114,8 @@ fn longest(m: &Muscle, mtu_length: f64) -> f64 {
     }
 }
 
-/// thelen's isometric fiber length (the rule above).
+/// thelen's isometric fiber length (the rule above); `NoEquilibrium` where
+/// the scan takes more than [`MAX_SCAN_STEPS`] steps or makes no progress.
 pub fn equilibrium_fiber_length(
     m: &Muscle,
     activation: f64,
@@ -200,7 +205,7 @@ pub fn equilibrium_fiber_length(
         ra = r0;
     }
     let step = SCAN_STEP * l0;
-    loop {
+    for _ in 0..MAX_SCAN_STEPS {
         let b = (a_pt + step).min(hi);
         let rb = r(b);
         if rb <= 0.0 {
@@ -220,9 +225,18 @@ pub fn equilibrium_fiber_length(
                 reason: "no stable root below the fiber length of a zero-length tendon".into(),
             });
         }
+        if !(b > a_pt) || rb.is_nan() {
+            break; // no progress (a step below the resolution of a_pt) or no answer
+        }
         a_pt = b;
         ra = rb;
     }
+    Err(ThelenError::NoEquilibrium {
+        reason: format!(
+            "the scan for a stable root stopped at {a_pt} m after at most {MAX_SCAN_STEPS} steps of {step:e} m \
+             (the fiber length of a zero-length tendon is {hi} m)"
+        ),
+    })
 }
 
 /// A root of `r` in [a, b] with r(a) > 0 > r(b), to a bracket of 4 ulp.

@@ -14,7 +14,7 @@ pub use muscle::{evaluate, Muscle, Outputs, OUTPUTS};
 pub use params::{MuscleParams, FIELDS};
 
 use crate::error::ThelenError;
-use crate::formulation::{check_state_of, no_active_force, short_mtu, Formulation};
+use crate::formulation::{check_finite, check_state_of, no_active_force, short_mtu, Formulation};
 
 /// The outputs of `evaluate_light`, in its order, and their indices in `OUTPUTS`.
 const LIGHT: [&str; 13] = [
@@ -58,6 +58,8 @@ const fn str_eq(a: &str, b: &str) -> bool {
 /// Indices into `Outputs` that the checks use.
 const TENDON_LENGTH: usize = 6;
 const FIBER_VELOCITY: usize = 21;
+const ACTIVATION_RATE: usize = 38;
+const _: () = assert!(matches!(OUTPUTS[ACTIVATION_RATE].as_bytes(), b"activation_rate"));
 const _: () = assert!(matches!(OUTPUTS[FIBER_VELOCITY].as_bytes(), b"fiber_velocity"));
 
 /// The evaluated state admits an answer: a tendon of length >= 0 and a
@@ -127,7 +129,8 @@ impl Formulation for Muscle {
         let o = evaluate(self, a, lm, lmt, u, vmt);
         in_domain(o[TENDON_LENGTH], o[FIBER_VELOCITY], lm, lmt)?;
         out[..OUTPUTS.len()].copy_from_slice(&o);
-        Ok(())
+        // every quantity finite; the activation rate is NaN by definition without an excitation
+        check_finite(&OUTPUTS, out, |k| k == ACTIVATION_RATE && u.is_nan())
     }
     #[inline(always)]
     fn derivatives(
@@ -141,7 +144,9 @@ impl Formulation for Muscle {
         let k = muscle::fiber_kinetics(self, a, lm, lmt);
         let dl = muscle::fiber_velocity(self, &k);
         in_domain(k.tendon_length, dl, lm, lmt)?;
-        Ok((muscle::activation_rate(self, u, a), dl))
+        let da = muscle::activation_rate(self, u, a);
+        check_finite(&["activation_rate"], &[da], |_| false)?;
+        Ok((da, dl))
     }
     const LIGHT: &'static [&'static str] = &LIGHT;
     /// The fiber velocity's chain alone (`muscle::fiber_kinetics`): no
@@ -174,7 +179,11 @@ impl Formulation for Muscle {
         {
             out[LIGHT_INDEX[i]] = x;
         }
-        Ok(())
+        // the computed quantities finite (the others are NaN: not asked for)
+        match LIGHT_INDEX.iter().find(|&&k| !out[k].is_finite()) {
+            None => Ok(()),
+            Some(&k) => check_finite(&OUTPUTS[k..k + 1], &out[k..k + 1], |_| false),
+        }
     }
     fn equilibrium(&self, a: f64, lmt: f64) -> Result<f64, ThelenError> {
         equilibrium::equilibrium_fiber_length(self, a, lmt).map(|e| e.fiber_length)

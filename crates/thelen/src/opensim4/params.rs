@@ -4,7 +4,10 @@
 //! `Af` is `af`. Defaults are OpenSim 4.6's.
 
 use crate::error::ThelenError;
-use crate::params::{defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_RANGE, PENNATION_RANGE};
+use crate::params::{
+    defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_FLOOR, KSHAPE_PASSIVE_RANGE, MUSCLE_STRAIN_FLOOR, NORMAL, PENNATION_RANGE,
+    TENDON_STRAIN_FLOOR,
+};
 
 /// One muscle's parameters, in the order of [`TABLE`] (which `python/thelen/params.py` takes through `thelen._core`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,7 +54,7 @@ pub const SIGNIFICANT_REAL: f64 = 2.0097183471152322e-14;
 pub const ACOS_0_1: f64 = 1.4706289056333368;
 
 const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
-    Field { name, symbol, unit, description, default, range }
+    Field { name, symbol, unit, description, default, range, floor: f64::MIN_POSITIVE, floor_expected: NORMAL }
 }
 
 const TIME_CONSTANT_RANGE: Range =
@@ -72,10 +75,13 @@ pub const TABLE: [Field; 16] = [
     field("max_contraction_velocity", "vmax", "l0/s", "v_max, the maximum contraction velocity", 10.0, Range::POSITIVE),
     field("minimum_activation", "a_min", "", "a_min: the activation is clamped to [a_min, 1] inside the model", 0.01,
         Range { lo: 0.01, lo_open: false, hi: 1.0, hi_open: true, expected: "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)" }),
-    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.04, Range::POSITIVE),
-    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE),
+    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.04, Range::POSITIVE)
+        .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
+    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE)
+        .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
     field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.45, Range::POSITIVE),
-    field("kshape_passive", "kPE", "", "k_PE, the exponential shape factor of the passive force-length", 5.0, KSHAPE_PASSIVE_RANGE),
+    field("kshape_passive", "kPE", "", "k_PE, the exponential shape factor of the passive force-length", 5.0, KSHAPE_PASSIVE_RANGE)
+        .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
     field("af", "Af", "", "A_f, the force-velocity shape factor", 0.25, Range::POSITIVE),
     field("flen", "Flen", "", "F_len, the maximum normalized force when lengthening", 1.4, FLEN_RANGE),
     field("fv_linear_extrap_threshold", "fv_thresh", "", "theta: the force-velocity inverse is linear above theta F_len a f_AL (> 1/flen)", 0.95, Range::POSITIVE),
