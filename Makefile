@@ -6,6 +6,10 @@
 #               where it installs, opensim 4.6) and runs every test: cargo test,
 #               then plain pytest (the tests, the README's examples, the doctests:
 #               pyproject.toml [tool.pytest.ini_options]), then `make lint`
+#   make fuzz   the long fuzz run (tests/fuzz/run.py, docs/reliability.md):
+#               FUZZ_SECONDS (default 600; 3600 for an hour) of random inputs to
+#               every public function and the CLI, FUZZ_WORKERS processes, a
+#               watchdog for hangs; prints the counts and any finding
 #   make lint   ruff and mypy (pinned in the `dev` extra; configured in
 #               pyproject.toml [tool.ruff], [tool.mypy])
 PYTHON ?= python3
@@ -15,7 +19,7 @@ SOURCES := $(shell find crates python -name '*.rs' -o -name '*.py' -o -name '*.p
 # the packages of an extra of pyproject.toml, one a line (the one list of them)
 EXTRA = $(PY) -c 'import sys, tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"][sys.argv[1]]))'
 
-.PHONY: setup demo test test-rust test-python lint bench clean
+.PHONY: setup demo test test-rust test-python lint fuzz bench clean
 
 setup: $(VENV)/.built $(VENV)/.deps-test
 
@@ -52,6 +56,11 @@ test-rust:
 
 test-python: setup
 	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH pytest -q
+
+FUZZ_SECONDS ?= 600
+FUZZ_WORKERS ?= 1
+fuzz: setup
+	$(PY) tests/fuzz/run.py --seconds $(FUZZ_SECONDS) --workers $(FUZZ_WORKERS)
 
 # both linters run (so that one run shows every finding), then it fails if
 # either did; examples/ is checked once it exists

@@ -130,3 +130,48 @@ def test_the_python_checks_are_typed_too():
     with pytest.raises(InputError) as info:
         thelen.evaluate(SOLEUS, 0.5, 0.05, 0.3j)
     assert info.value.field == "mtu_length" and isinstance(info.value, ValueError)
+
+
+# -- reliability (docs/reliability.md): typed errors naming the argument and its value -------------
+@pytest.mark.parametrize("dt,words", [("0.001", r"dt: got '0.001' \(str\)"), (True, "dt: got the bool True"),
+                                      (None, "dt: got None"), (1j, "dt: got 1j")])
+def test_muscles_step_refuses_a_dt_that_is_no_number(dt, words):
+    # was: a TypeError without the argument's name, and True taken as a 1 s step
+    m = thelen.Muscles(UNPENNATED, activation=0.5, mtu_length=0.3)
+    with pytest.raises(InputError, match=words) as info:
+        m.step(dt, 0.5, 0.3)
+    assert info.value.field == "dt" and m.time == 0.0
+    with pytest.raises(InputError, match="excitation: got a bool"):
+        m.step(0.001, True, 0.3)
+
+
+def test_muscles_set_state_refuses_values_beyond_float64_and_bools():
+    m = thelen.Muscles(UNPENNATED, activation=0.5, mtu_length=0.3)
+    with pytest.raises(InputError, match="activation: an integer of 401 digits is beyond the float64 range") as info:
+        m.set_state(activation=10**400)  # was: OverflowError
+    assert info.value.field == "activation"
+    with pytest.raises(InputError, match="fiber_length: got the bool value True"):
+        m.set_state(fiber_length=True)
+    with pytest.raises(InputError, match="time must be a finite number"):
+        m.set_state(time=True)
+
+
+def test_samplers_refuse_a_huge_n_before_any_draw():
+    from thelen import sampling
+
+    # was: NumPy's "Maximum allowed dimension exceeded"
+    for sampler in (sampling.uniform, sampling.normal):
+        with pytest.raises(MemoryError, match=r"n = an integer of 31 digits parameter sets: the result would take"):
+            sampler(thelen.MuscleParams(), {"flen": 0.1}, 10**30, rng=1)
+    with pytest.raises(InputError, match="n: the number of sets must be an integer >= 1"):
+        sampling.uniform(thelen.MuscleParams(), {"flen": 0.1}, True)
+
+
+def test_a_failure_is_dated_at_its_last_finite_output():
+    t = np.linspace(0, 0.01, 6)
+    lmt = thelen.Signal.linear([0, 0.01], [0.30, 0.05])
+    r = thelen.simulate(UNPENNATED, t, 0.5, lmt, on_failure="return")
+    ok = np.isfinite(r.activation)
+    t_status = float(r.status[0].split("t = ")[1].split(" s")[0])
+    assert not r.success and t_status == t[ok][-1]  # was: a time past the last finite output
+    assert "after this last finite output" in r.status[0] or not (~ok).any()

@@ -201,7 +201,8 @@ def test_write_a_read_table_keeps_metadata(tmp_path):
     assert back.name == "MuscleTendonLength" and back.labels == src.labels
     assert np.array_equal(back.data, src.data) and np.array_equal(back.time, src.time)
     assert back.metadata["comment"] == src.metadata["comment"]
-    assert "OpenSimVersion" not in back.metadata  # not written by OpenSim: not copied
+    # the version of OpenSim that wrote it is kept (docs/reliability.md; it was dropped)
+    assert back.metadata.get("OpenSimVersion") == src.metadata.get("OpenSimVersion")
     table = StoTable.from_columns([0.0, 1.0], {"a": [1.0, 2.0]}, name="deg", in_degrees=True)
     assert read_sto(write_sto(tmp_path / "deg.mot", table)).in_degrees is True
 

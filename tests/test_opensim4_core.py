@@ -128,9 +128,20 @@ def _core_equilibrium(p, a, lmt, vmt):
         warnings.simplefilter("always")
         try:
             lm = float(thelen.equilibrium_fiber_length(thelen.MuscleParams4(**p), a, lmt, vmt, method="opensim"))
-        except thelen.EquilibriumError:
-            return "failed", math.nan
+        except thelen.EquilibriumError as e:
+            # where OpenSim ends at a fiber length evaluate refuses (l_min = 0 of an unpennated muscle,
+            # a negative tendon), thelen returns no length (docs/reliability.md)
+            return ("outside_domain" if "outside the model's domain" in str(e) else "failed"), math.nan
     return ("minimum_length" if w else "converged"), lm
+
+
+def _in_domain(p, a, lm, lmt):
+    """Whether evaluate accepts the state (a fiber length > 0, a tendon length >= 0, every quantity finite)."""
+    try:
+        thelen.evaluate(thelen.MuscleParams4(**p), a, lm, lmt)
+    except thelen.InputError:
+        return False
+    return True
 
 
 def _equilibrium_cases():
@@ -159,8 +170,12 @@ def test_opensim_equilibrium_equals_reference():
     for p, a, lmt, v in _equilibrium_cases():
         want = R.equilibrium_opensim(p, a, lmt, v)
         status, lm = _core_equilibrium(p, a, lmt, v)
+        if status == "outside_domain":  # OpenSim's end is no state of the model: a zero fiber, or a negative tendon
+            assert want["status"] != "failed" and not _in_domain(p, a, want["fiber_length"], lmt), (p, a, lmt, v, want)
+            status = want["status"]
+            counts["outside_domain"] = counts.get("outside_domain", 0) + 1
         assert status == want["status"], (p, a, lmt, v, status, want)
-        if status != "failed":
+        if status != "failed" and not math.isnan(lm):
             assert abs(lm - want["fiber_length"]) <= 1e-10 * want["fiber_length"] or lm == want["fiber_length"], (lm, want)
         counts[status] = counts.get(status, 0) + 1
     assert counts.get("failed", 0) >= 3 and counts.get("minimum_length", 0) >= 10 and counts["converged"] >= 400, counts

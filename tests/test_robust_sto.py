@@ -103,3 +103,61 @@ def test_huge_values_read_without_numpy_warnings(tmp_path):
         assert table.time.tolist() == [-1e308, 1e308]
         back = read_sto(write_sto(tmp_path / "back.sto", table))
     assert np.array_equal(back.data, table.data)
+
+
+# -- reliability (docs/reliability.md): the minor file items ---------------------------------------
+def test_write_sto_of_a_read_v3_table_keeps_its_opensim_version_and_data_type(tmp_path):
+    from pathlib import Path
+
+    src = read_sto(Path(__file__).parent / "data" / "v3_labels.sto")
+    out = write_sto(tmp_path / "copy.sto", src)
+    back = read_sto(out)
+    # was: both dropped (they are layout keys, and the written file is version 1)
+    assert back.metadata["OpenSimVersion"] == src.metadata["OpenSimVersion"] == "4.6-2026-06-22-85aaf64"
+    assert back.metadata["DataType"] == "double"
+    assert np.array_equal(back.data, src.data) and back.labels == src.labels
+
+
+def test_a_huge_file_without_a_header_is_refused_before_it_is_read(tmp_path):
+    from thelen.io import sto
+
+    sparse = tmp_path / "sparse.sto"
+    with open(sparse, "wb") as f:  # 1 GiB of NUL bytes, sparse: no disk used, and it is not read
+        f.truncate(1 << 30)
+    reads = []
+    real = sto.open if hasattr(sto, "open") else open
+
+    class Counting:  # counts the bytes read: refused after the first MiB, not the whole GiB (was: 3.4 s)
+        def __init__(self, *a):
+            self.f = real(*a)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+        def read(self, n=-1):
+            b = self.f.read(n)
+            reads.append(len(b))
+            return b
+
+    sto.open = Counting
+    try:
+        with pytest.raises(FileFormatError, match="a binary file"):
+            read_sto(sparse)
+    finally:
+        del sto.open
+    assert sum(reads) <= sto.MAX_HEADER
+    text = tmp_path / "noheader.sto"
+    text.write_bytes(b"1\t2\n" * ((sto.MAX_HEADER // 4) + 10))
+    with pytest.raises(FileFormatError, match="no 'endheader' line in its first"):
+        read_sto(text)
+
+
+def test_tiny_and_huge_lengths_are_printed_in_scientific_notation():
+    from thelen.io.equilibrium import _fixed
+
+    assert _fixed(0.123456789012, 9) == "0.123456789"  # the ordinary ones as before
+    assert _fixed(1e-300, 9) == "1.000000000e-300" and _fixed(3e300, 6) == "3.000000e+300"  # was: 300 zeros, 300 digits
+    assert _fixed(0.0, 9) == "0.000000000"

@@ -362,17 +362,18 @@ pub fn simulate_some<M: Formulation>(
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
     // the states of muscle i at the output times, then every output quantity;
     // an output state outside the model's domain ends the results there (the error)
-    let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> Option<ThelenError> {
+    let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> (Option<ThelenError>, Option<f64>) {
         let ptrs = &ptrs;
         let exc = &job.inputs.excitation;
         let mtu = &job.inputs.mtu_length;
         let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
+        let mut last_finite = None;
         for (j, &t) in t_out.iter().enumerate() {
             if j % 64 == 0 && cancelled(cancel) {
                 // Ctrl-C: the results are dropped, the rest is not worth computing
-                return Some(ThelenError::Interrupted);
+                return (Some(ThelenError::Interrupted), None);
             }
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
             let (u, _) = exc.at_sorted(t, &mut cu);
@@ -380,12 +381,15 @@ pub fn simulate_some<M: Formulation>(
             let y = [sol.activation[j], sol.fiber_length[j]];
             let f = output_row(&job.muscle, light, t, y, [u, lmt, vmt], failure.is_some(), &mut vals);
             failure = failure.or(f);
+            if failure.is_none() && !vals[0].is_nan() {
+                last_finite = Some(t);
+            }
             for (k, &q) in wanted.iter().enumerate() {
                 // SAFETY: row i belongs to this task only.
                 unsafe { *ptrs[k].0.add(i * nt + j) = vals[q] };
             }
         }
-        failure
+        (failure, last_finite)
     };
     // Each thread integrates its own lanes (`simulate::simulate_from`) and
     // draws the muscles from one shared counter, one at a time as its lanes
@@ -397,12 +401,14 @@ pub fn simulate_some<M: Formulation>(
         let mut done = Vec::new();
         simulate::simulate_from(&mut source, t_out, cancel, |i, sol| {
             // an interrupted muscle's rows are not written (the call raises KeyboardInterrupt)
-            let failure = if cancelled(cancel) { Some(ThelenError::Interrupted) } else { write_row(i, &jobs[i], &sol) };
+            let (failure, last_finite) =
+                if cancelled(cancel) { (Some(ThelenError::Interrupted), None) } else { write_row(i, &jobs[i], &sol) };
             // a result outside the domain is earlier than an integration failure (the states are NaN after that)
             let st = match failure {
                 Some(e) => Err(e),
                 None => sol.status,
             };
+            let st = st.map_err(|e| at_last_finite(e, last_finite));
             done.push((i, sol.stats, st));
         });
         done
@@ -419,6 +425,20 @@ pub fn simulate_some<M: Formulation>(
         status[i] = (stats, st);
     }
     status
+}
+
+/// A simulation failure dated at its last finite output (docs/reliability.md):
+/// where the integrator stopped, or the state left the domain, later than
+/// that, the reason says when.
+fn at_last_finite(e: ThelenError, last_finite: Option<f64>) -> ThelenError {
+    match (e, last_finite) {
+        (ThelenError::Integration { t, reason, cause }, Some(tl)) if tl < t => ThelenError::Integration {
+            t: tl,
+            reason: format!("{reason} (at t = {t:?} s, after this last finite output)"),
+            cause,
+        },
+        (e, _) => e,
+    }
 }
 
 /// The muscles of a batch, drawn by several threads from one counter.

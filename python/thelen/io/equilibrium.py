@@ -82,14 +82,14 @@ class EquilibriumTable:
         how = "OpenSim 4.6's initial fiber equilibrium" if self.method == "opensim" else "isometric fiber length"
         if self.time is None:
             value = float(self.mtu_length[0])
-            rows = [[n, f"{value:.6g}", f"{self.fiber_length[i]:.9f}", f"{self.norm_fiber_length[i]:.6f}",
+            rows = [[n, f"{value:.6g}", _fixed(self.fiber_length[i], 9), _fixed(self.norm_fiber_length[i], 6),
                      self.formulations[n]] for i, n in enumerate(self.names)]
             speed = (f", muscle-tendon speed {self.mtu_speed:g} m/s"
                      if self.method == "opensim" and np.ndim(self.mtu_speed) == 0 else "")
             return "\n".join([f"{how} at activation {self.activation:g}, muscle-tendon length {value:g} m{speed}:",
                               table(["muscle", "mtu_length (m)", "fiber_length (m)", "fiber_length / l0", "formulation"],
                                     rows, "lrrrl")])
-        rows = [[f"{t:.6f}"] + [f"{x:.9f}" for x in self.fiber_length[:, j]] for j, t in enumerate(self.time)]
+        rows = [[_fixed(t, 6)] + [_fixed(x, 9) for x in self.fiber_length[:, j]] for j, t in enumerate(self.time)]
         return "\n".join([f"{how} (m) at activation {self.activation:g}, muscle-tendon lengths from "
                           f"{self.source or 'the table'}:", formulation_lines(self.model, self.names),
                           table(["time (s)"] + self.names, rows, "r" * (len(self.names) + 1))])
@@ -217,3 +217,10 @@ def _solve(params, activation, mtu, speed, method, all_names, idx, table, notes)
         msg = " ".join(str(w.message).split()).rstrip(".")
         notes.append(f"{', '.join(names)}: {msg}.")
     return out
+
+
+def _fixed(x: float, digits: int) -> str:
+    """``x`` with ``digits`` decimals where that shows it (1e-3 <= |x| < 1e9, or 0), else in
+    scientific notation with as many digits: a tiny or huge length is never 300 zeros or digits."""
+    x = float(x)
+    return f"{x:.{digits}f}" if x == 0 or not np.isfinite(x) or 1e-3 <= abs(x) < 1e9 else f"{x:.{digits}e}"

@@ -196,9 +196,31 @@ class StoTable:
 
 
 # -- reading -------------------------------------------------------------------------
+#: A file larger than this must show its 'endheader' line, and no NUL byte, in its first MAX_HEADER bytes
+#: (checked before the rest is read: a 1 GiB sparse file is refused at once).
+MAX_HEADER = 1 << 20
+#: Files are read in pieces of this many bytes (Ctrl-C is honoured between them).
+_PIECE = 1 << 24
+
+
+def _read_bytes(p: Path) -> bytes:
+    """The file's bytes, read in pieces (interruptible); a large file without a header near its start is refused first."""
+    with open(p, "rb") as f:
+        head = f.read(MAX_HEADER)
+        if len(head) == MAX_HEADER:
+            if b"\0" in head:
+                raise FileFormatError(f"{p}: a binary file (NUL bytes in its first {MAX_HEADER} bytes), not an OpenSim Storage file")
+            if b"endheader" not in head:
+                raise FileFormatError(f"{p}: no 'endheader' line in its first {MAX_HEADER} bytes (not an OpenSim Storage file)")
+        pieces = [head]
+        while len(pieces[-1]) == (MAX_HEADER if len(pieces) == 1 else _PIECE):
+            pieces.append(f.read(_PIECE))
+    return b"".join(pieces)
+
+
 def _read_text(p: Path) -> str:
     try:
-        raw = p.read_bytes()
+        raw = _read_bytes(p)
     except FileNotFoundError as exc:
         raise FileFormatError(f"{p}: no such file") from exc
     except IsADirectoryError as exc:
@@ -439,8 +461,12 @@ def write_sto(
     name = table.name if name is None else name
     name = name or (header_text(target.stem).replace("=", "-") or "table")
     in_degrees = table.in_degrees if in_degrees is None else in_degrees
+    # a read version-3 table keeps its OpenSimVersion and DataType (valid in a version-1 header too)
+    kept = {k: str(v) for k, v in table.metadata.items() if k.lower() in ("opensimversion", "datatype")}
     if metadata is None:
         metadata = {k: v for k, v in table.metadata.items() if k.lower() not in _LAYOUT_KEYS}
+    for k, v in kept.items():
+        _check_header_text(v, f"the value of metadata {shown(k)}")
     description = table.description if description is None else description
 
     # validate everything before touching the disk: what is written reads back exactly
@@ -492,6 +518,7 @@ def write_sto(
         f"nRows={t.size}",
         f"nColumns={len(table.labels) + 1}",
         f"inDegrees={'yes' if in_degrees else 'no'}",
+        *(f"{k}={v}" for k, v in kept.items()),
         *(f"{k}={v}" for k, v in metadata.items()),
         *desc_lines,
         "endheader",

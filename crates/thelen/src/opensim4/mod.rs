@@ -59,6 +59,10 @@ const fn str_eq(a: &str, b: &str) -> bool {
 const TENDON_LENGTH: usize = 6;
 const FIBER_VELOCITY: usize = 21;
 const ACTIVATION_RATE: usize = 38;
+const FIBER_STIFFNESS_ALONG: usize = 26;
+const MUSCLE_STIFFNESS: usize = 28;
+const _: () = assert!(matches!(OUTPUTS[FIBER_STIFFNESS_ALONG].as_bytes(), b"fiber_stiffness_along_tendon"));
+const _: () = assert!(matches!(OUTPUTS[MUSCLE_STIFFNESS].as_bytes(), b"muscle_stiffness"));
 const _: () = assert!(matches!(OUTPUTS[ACTIVATION_RATE].as_bytes(), b"activation_rate"));
 const _: () = assert!(matches!(OUTPUTS[FIBER_VELOCITY].as_bytes(), b"fiber_velocity"));
 
@@ -129,8 +133,13 @@ impl Formulation for Muscle {
         let o = evaluate(self, a, lm, lmt, u, vmt);
         in_domain(o[TENDON_LENGTH], o[FIBER_VELOCITY], lm, lmt)?;
         out[..OUTPUTS.len()].copy_from_slice(&o);
-        // every quantity finite; the activation rate is NaN by definition without an excitation
-        check_finite(&OUTPUTS, out, |k| k == ACTIVATION_RATE && u.is_nan())
+        // every quantity finite; the activation rate is NaN by definition without an excitation, and the
+        // stiffness along the tendon (so the muscle's) is not finite where the pennation reaches pi/2
+        // (d cos(phi)/dl = h^2 / (l^3 sqrt(1 - h^2/l^2)) is infinite at l = h; OpenSim 4.6's too)
+        let right_angle = || !(1.0 - (self.height * self.height) / (o[1] * o[1]) > 0.0);
+        check_finite(&OUTPUTS, out, |k| {
+            (k == ACTIVATION_RATE && u.is_nan()) || ((k == FIBER_STIFFNESS_ALONG || k == MUSCLE_STIFFNESS) && right_angle())
+        })
     }
     #[inline(always)]
     fn derivatives(
