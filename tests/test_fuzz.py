@@ -403,3 +403,16 @@ def test_cli_simulate_options_end_in_a_result_or_one_line(t0, t1, dt, threads):
         lines = res.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("thelen: error: "), res.stderr
         assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["params", "evaluate", "equilibrium", "simulate", "muscles", "curves", "sampling", "files", "cli"])
+def test_the_long_fuzz_cases_hold_on_a_few_seeds(name):
+    """``make fuzz``'s drivers (tests/fuzz/cases.py, docs/reliability.md), a few fixed seeds each: CI's short
+    budget keeps them running, the long run is ``make fuzz``."""
+    import sys
+
+    sys.path.insert(0, str(HERE / "fuzz"))
+    from cases import CASES
+
+    for seed in range(3):
+        CASES[name](np.random.default_rng(seed))

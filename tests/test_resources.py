@@ -80,6 +80,17 @@ LONG_CALLS = {
         "a = np.linspace(0.05, 0.95, 3_000_000); p4 = thelen.MuscleParams4()",
         "thelen.equilibrium_fiber_length(p4, a, 0.3, method='opensim')",
     ),
+    "write_sto": (
+        "import tempfile, os; path = os.path.join(tempfile.mkdtemp(), 'big.sto'); "
+        "table = (np.arange(1_000_000) * 1e-3, {'a': np.zeros(1_000_000), 'b': np.ones(1_000_000)})",
+        "thelen.io.write_sto(path, table)",
+    ),
+    "sweep": (
+        "from thelen import sampling; sets = sampling.uniform(P, {'max_isometric_force': 0.2}, 20000, rng=1); "
+        "tt = np.linspace(0, 1, 21); sc = thelen.Scenario(np.linspace(0, 1, 101), 0.5, "
+        "thelen.Signal.cubic(tt, 0.3 + 0.01 * np.sin(10 * tt)), rtol=1e-10)",
+        "thelen.sweep(sets, sc, outputs=['tendon_force'], chunk=1000)",
+    ),
     "read_sto": (
         "import tempfile, os; d = tempfile.mkdtemp(); path = os.path.join(d, 'big.sto'); "
         "thelen.io.write_sto(path, (np.arange(300_000) * 1e-3, {'a': np.zeros(300_000), 'b': np.ones(300_000)}))",
