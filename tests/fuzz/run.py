@@ -5,7 +5,8 @@
 W worker processes (default 1) each draw cases of ``cases.py`` from their
 own seeded generator, forever; before each call a worker tells this process
 the case and its seed, after it the inputs it checked. The watchdog: a
-worker that reports nothing for T seconds (default 20) is hung; it is
+worker whose case has used T seconds of CPU (default 20), or 10 T of wall
+time, is hung (CPU time: a niced worker on a busy machine is not); it is
 killed, the case that hung is a finding, and a fresh worker takes its
 place. A worker that dies (a segfault, an abort) is a finding too. After S
 seconds (default 600; ``make fuzz FUZZ_SECONDS=3600`` for an hour) the
@@ -59,6 +60,15 @@ def _worker(conn, wid: int, seed0: int) -> None:
             conn.send(("done", name, seed, 1, f"driver error: {type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"))
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """The CPU time a process has used (Linux: /proc/PID/stat), None where it cannot be read."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def replay(spec: str) -> int:
     import numpy as np
 
@@ -74,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=float(os.environ.get("FUZZ_SECONDS", 600)))
     ap.add_argument("--workers", type=int, default=int(os.environ.get("FUZZ_WORKERS", 1)))
-    ap.add_argument("--watchdog", type=float, default=20.0, help="seconds without a report before a worker counts as hung")
+    ap.add_argument("--watchdog", type=float, default=20.0, help="CPU seconds of one case (10x that of wall time) before its worker counts as hung")
     ap.add_argument("--seed", type=int, default=int(time.time()) % 100_000)
     ap.add_argument("--out", default=None)
     ap.add_argument("--replay", default=None, help="CASE:SEED, one case again")
@@ -96,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         p = ctx.Process(target=_worker, args=(child, wid, next_seed), daemon=True)
         next_seed += 1
         p.start()
-        workers[wid] = (p, parent, [None, time.monotonic()])  # [the case in flight, the last report]
+        workers[wid] = (p, parent, [None, time.monotonic(), 0.0])  # [the case in flight, the last report, its CPU then]
 
     for wid in range(args.workers):
         spawn(wid)
@@ -113,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                     st[1] = time.monotonic()
                     if msg[0] == "start":
                         st[0] = (msg[1], msg[2])
+                        st[2] = _cpu_seconds(p.pid) or 0.0
                     else:
                         _, name, seed, n, finding = msg
                         calls[name] += 1
@@ -121,7 +132,12 @@ def main(argv: list[str] | None = None) -> int:
                         if finding:
                             findings.append(f"{name}:{seed}: {finding}")
                             print(f"FINDING {name}:{seed}: {finding.splitlines()[0][:300]}", flush=True)
-                hung = st[0] is not None and time.monotonic() - st[1] > args.watchdog
+                # hung: the case used more than `watchdog` s of CPU (a busy loop), or 10x that of wall time
+                # (blocked); CPU time, not wall time, so that a niced worker on a busy machine is not hung
+                cpu = _cpu_seconds(p.pid)
+                wall = time.monotonic() - st[1]
+                used = (cpu - st[2]) if cpu is not None else wall
+                hung = st[0] is not None and (used > args.watchdog or wall > 10 * args.watchdog)
                 if hung or not p.is_alive():
                     what = "hung" if hung else f"died (exit code {p.exitcode})"
                     case = f"{st[0][0]}:{st[0][1]}" if st[0] else "?"
