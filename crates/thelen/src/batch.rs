@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use crate::error::ThelenError;
-use crate::formulation::{Formulation, MAX_OUTPUTS};
+use crate::formulation::{accepted_equilibrium, Formulation, MAX_OUTPUTS};
 use crate::simulate;
 
 /// Entries per parallel task.
@@ -252,7 +252,7 @@ pub fn initial_state<M: Formulation>(job: &Job<M>, t0: f64) -> Result<[f64; 2], 
         job.initial[0]
     };
     let lm = if job.initial[1].is_nan() {
-        job.muscle.equilibrium(a, job.inputs.mtu_length.value(t0))?
+        job.muscle.checked_equilibrium(a, job.inputs.mtu_length.value(t0))?
     } else {
         job.initial[1]
     };
@@ -362,26 +362,34 @@ pub fn simulate_some<M: Formulation>(
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
     // the states of muscle i at the output times, then every output quantity;
     // an output state outside the model's domain ends the results there (the error)
-    let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> Option<ThelenError> {
+    let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> (Option<ThelenError>, Option<f64>) {
         let ptrs = &ptrs;
         let exc = &job.inputs.excitation;
         let mtu = &job.inputs.mtu_length;
         let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
         let (mut cu, mut cl) = (0usize, 0usize);
         let mut failure = None;
+        let mut last_finite = None;
         for (j, &t) in t_out.iter().enumerate() {
+            if j % 64 == 0 && cancelled(cancel) {
+                // Ctrl-C: the results are dropped, the rest is not worth computing
+                return (Some(ThelenError::Interrupted), None);
+            }
             // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
             let (u, _) = exc.at_sorted(t, &mut cu);
             let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
             let y = [sol.activation[j], sol.fiber_length[j]];
             let f = output_row(&job.muscle, light, t, y, [u, lmt, vmt], failure.is_some(), &mut vals);
             failure = failure.or(f);
+            if failure.is_none() && !vals[0].is_nan() {
+                last_finite = Some(t);
+            }
             for (k, &q) in wanted.iter().enumerate() {
                 // SAFETY: row i belongs to this task only.
                 unsafe { *ptrs[k].0.add(i * nt + j) = vals[q] };
             }
         }
-        failure
+        (failure, last_finite)
     };
     // Each thread integrates its own lanes (`simulate::simulate_from`) and
     // draws the muscles from one shared counter, one at a time as its lanes
@@ -392,12 +400,15 @@ pub fn simulate_some<M: Formulation>(
         let mut source = Shared { jobs, next: &next, t0: t_out[0] };
         let mut done = Vec::new();
         simulate::simulate_from(&mut source, t_out, cancel, |i, sol| {
-            let failure = write_row(i, &jobs[i], &sol);
+            // an interrupted muscle's rows are not written (the call raises KeyboardInterrupt)
+            let (failure, last_finite) =
+                if cancelled(cancel) { (Some(ThelenError::Interrupted), None) } else { write_row(i, &jobs[i], &sol) };
             // a result outside the domain is earlier than an integration failure (the states are NaN after that)
             let st = match failure {
                 Some(e) => Err(e),
                 None => sol.status,
             };
+            let st = st.map_err(|e| at_last_finite(e, last_finite));
             done.push((i, sol.stats, st));
         });
         done
@@ -414,6 +425,20 @@ pub fn simulate_some<M: Formulation>(
         status[i] = (stats, st);
     }
     status
+}
+
+/// A simulation failure dated at its last finite output (docs/reliability.md):
+/// where the integrator stopped, or the state left the domain, later than
+/// that, the reason says when.
+fn at_last_finite(e: ThelenError, last_finite: Option<f64>) -> ThelenError {
+    match (e, last_finite) {
+        (ThelenError::Integration { t, reason, cause }, Some(tl)) if tl < t => ThelenError::Integration {
+            t: tl,
+            reason: format!("{reason} (at t = {t:?} s, after this last finite output)"),
+            cause,
+        },
+        (e, _) => e,
+    }
 }
 
 /// The muscles of a batch, drawn by several threads from one counter.
@@ -461,6 +486,10 @@ pub fn equilibrium_many<M: Formulation>(
         let mut res: [Result<f64, ThelenError>; GROUP] = std::array::from_fn(|_| Ok(f64::NAN));
         let mut g = start;
         while g < end {
+            if cancelled(cancel) {
+                // a search may take up to its scan bound: Ctrl-C is checked every group too
+                return Err((g, ThelenError::Interrupted));
+            }
             let k = GROUP.min(end - g);
             for j in 0..k {
                 if !uniform {
@@ -485,7 +514,8 @@ pub fn equilibrium_many<M: Formulation>(
 /// OpenSim's initialisation of formulation `M` (`opensim4::equilibrium::OpenSimInit`)
 /// of `n` (activation, muscle-tendon length, speed) triples: the fiber
 /// length (NaN where it failed), the status (0 converged, 1 minimum length,
-/// 2 failed) and the iterations of each.
+/// 2 failed, 3 ended outside the model's domain: a fiber length that
+/// `evaluate` refuses) and the iterations of each.
 pub fn opensim_equilibrium_many<M: crate::opensim4::equilibrium::OpenSimInit>(
     params: &ParamColumns,
     activation: Column,
@@ -510,14 +540,21 @@ pub fn opensim_equilibrium_many<M: crate::opensim4::equilibrium::OpenSimInit>(
         for i in start..end {
             let m: M = params.muscle_at::<M>(i, &mut cache);
             let e = m.opensim_equilibrium(activation.at(i), mtu_length.at(i), mtu_speed.at(i));
-            let code = match e.status {
+            let mut code = match e.status {
                 OpenSimStatus::Converged => 0.0,
                 OpenSimStatus::MinimumLength => 1.0,
                 OpenSimStatus::Failed => 2.0,
             };
+            let mut lm = e.fiber_length;
+            // an end outside the model's domain (a zero fiber, a negative tendon) is no result
+            // (3.x's failure ends at l_o, a result too: checked as well)
+            if (code < 2.0 || !M::FAILURE_IS_ERROR) && accepted_equilibrium(&m, activation.at(i), mtu_length.at(i), lm).is_err() {
+                code = 3.0;
+                lm = f64::NAN;
+            }
             // SAFETY: index i < n belongs to this chunk only.
             unsafe {
-                *outs[0].0.add(i) = e.fiber_length;
+                *outs[0].0.add(i) = lm;
                 *outs[1].0.add(i) = code;
                 *outs[2].0.add(i) = e.iterations as f64;
             }
