@@ -28,7 +28,7 @@ FLAGS = ("at_minimum_length", "fiber_clamped")
 CLASSES = {"opensim3": thelen.MuscleParams3, "opensim3.0": thelen.MuscleParams30}
 SOLEUS = dict(R4.DEFAULTS, max_isometric_force=3549.0, optimal_fiber_length=0.05, tendon_slack_length=0.25,
               pennation_angle_at_optimal=0.4363)
-STATUS = {0: "converged", 1: "minimum_length", 2: "failed"}
+STATUS = {0: "converged", 1: "minimum_length", 2: "failed", 3: "outside_domain"}
 
 
 @pytest.fixture(scope="module")
@@ -203,6 +203,11 @@ def test_opensim_equilibrium_equals_reference(equilibria):
         scale = max(want["fiber_length"], p["optimal_fiber_length"])
         for f in ("opensim3", "opensim3.0"):
             lm, status, it = _core_equilibrium(f, p, a, lmt, v)
+            if status == "outside_domain":  # 3.x ended where evaluate refuses the state (l_min = 0 unpennated, ...)
+                assert want["status"] in ("minimum_length", "failed") and it == want["iterations"] and math.isnan(lm)
+                with pytest.raises(thelen.ThelenError):
+                    thelen.evaluate(CLASSES[f](**p), a, want["fiber_length"], lmt)
+                continue
             assert (status, it) == (want["status"], want["iterations"]), (f, p, a, lmt, v, want)
             assert abs(lm - want["fiber_length"]) <= RTOL * scale, (lm, want)
         if want["status"] == "failed":

@@ -18,7 +18,7 @@ pub use muscle::{Rule, V30, V31};
 use std::marker::PhantomData;
 
 use crate::error::ThelenError;
-use crate::formulation::Formulation;
+use crate::formulation::{check_finite, Formulation};
 use crate::opensim4::equilibrium::{OpenSimEquilibrium, OpenSimInit};
 use crate::opensim4::{MuscleParams, FIELDS, OUTPUTS};
 
@@ -84,8 +84,13 @@ impl<R: lanes::RuleLanes + Default> Formulation for Muscle<R> {
         // the domain checks are opensim4's (the same fiber), then 3.x's outputs
         self.m.evaluate(a, lm, lmt, f64::NAN, vmt, out)?;
         let o = muscle::evaluate::<R>(&self.m, a, lm, lmt, u, vmt);
+        // the two outputs 3.x computes otherwise: finite as the rest (the stiffness may be
+        // infinite only where opensim4's is, at a pennation of pi/2)
+        let k = muscle::MUSCLE_STIFFNESS;
+        let stiffness_ok = o[k].is_finite() || !out[k].is_finite();
         out[..OUTPUTS.len()].copy_from_slice(&o);
-        Ok(())
+        let r = muscle::ACTIVATION_RATE;
+        check_finite(&OUTPUTS, out, |q| (q == r && u.is_nan()) || (q == k && stiffness_ok) || (q != r && q != k))
     }
     #[inline(always)]
     fn derivatives(
@@ -97,7 +102,9 @@ impl<R: lanes::RuleLanes + Default> Formulation for Muscle<R> {
         vmt: f64,
     ) -> Result<(f64, f64), ThelenError> {
         let (_, dl) = self.m.derivatives(u, a, lm, lmt, vmt)?;
-        Ok((muscle::activation_rate::<R>(&self.m, u, a), dl))
+        let da = muscle::activation_rate::<R>(&self.m, u, a);
+        check_finite(&["activation_rate"], &[da], |_| false)?;
+        Ok((da, dl))
     }
     const LIGHT: &'static [&'static str] = <crate::opensim4::Muscle as Formulation>::LIGHT;
     #[inline(always)]
