@@ -125,6 +125,29 @@ def test_a_64_mb_token_parses_in_linear_time(tmp_path, where):
     assert elapsed < 8.0, f"{elapsed:.1f} s for a 64 MB token"
 
 
+@pytest.mark.parametrize("where", ["comment", "text"])
+def test_a_64_mb_token_beside_a_name_with_colons_parses_in_linear_time(tmp_path, where):
+    """A file with '::' names is parsed a second time, without namespace processing (pyexpat, which
+    hands expat 1 MiB at a time): its comments are removed first, so a huge one costs no quadratic
+    rescanning (measured 15.8 s for 64 MB before, 1.8 s now)."""
+    size = 64 << 20
+    path = tmp_path / "huge.osim"
+    token = b"<!--" + b"a" * size + b"-->" if where == "comment" else b"<name>" + b"x" * size + b"</name>"
+    after = b"<HuntCrossleyForce::ContactParametersSet/>"
+    path.write_bytes(MUSCLE.format(inside="@", after="#").encode().replace(b"@", token).replace(b"#", after))
+    start = time.perf_counter()
+    model = read_osim(path)
+    elapsed = time.perf_counter() - start
+    assert model.names == ["m"] and ("HuntCrossleyForce::ContactParametersSet", ) == tuple(t for _, t in model.skipped)
+    assert elapsed < 8.0, f"{elapsed:.1f} s for a 64 MB token"
+
+
+def test_an_unclosed_comment_beside_a_name_with_colons_is_malformed(tmp_path):
+    path = _osim(tmp_path, after="<A::B/>\n<!-- never closed")
+    with pytest.raises(FileFormatError, match=r"malformed XML \(a comment opened at line 3 is not closed\)"):
+        read_osim(path)
+
+
 def test_a_file_over_the_size_limit_is_refused_before_reading(tmp_path, monkeypatch):
     monkeypatch.setattr(_xml, "MAX_XML_BYTES", 1000)
     path = _osim(tmp_path, inside="<!--" + "a" * 2000 + "-->")

@@ -8,10 +8,15 @@ name XML 1.0 allows, colons included, so OpenSim's
 contact forces) are plain names, not malformed prefixed names.
 
 Parsing is linear in the file's size: the whole file (at most
-:data:`MAX_XML_BYTES`) is handed to expat in one call, so that a huge
-single token (a comment, a text, an attribute) is scanned once; fed in
-small chunks, as ``ElementTree.parse`` does, expat older than 2.6 rescans
-such a token from its start at every chunk (quadratic time). OpenSim files
+:data:`MAX_XML_BYTES`) is handed to expat in one call (ElementTree's C
+parser), so that a huge single token (a comment, a text, an attribute) is
+scanned once; fed in small chunks, as ``ElementTree.parse`` does, expat
+older than 2.6 rescans such a token from its start at every chunk
+(quadratic time). That parser processes namespaces, so a file whose names
+it refuses or renames is parsed a second time without (pyexpat, which
+feeds expat 1 MiB at a time): comments are removed before that parse, so
+only a start tag or processing instruction of many megabytes in such a
+file is slow (see ``_parse_bytes``). OpenSim files
 have neither a document type declaration nor XInclude, so both are refused:
 a ``<!DOCTYPE ...>`` (with it go entity declarations, the "billion laughs"
 expansion and external entities) and any element of the XInclude namespace
@@ -101,8 +106,46 @@ class _Builder:
         )
 
 
-def _parse_bytes(data: bytes) -> ET.Element:
-    """The root element of a document, parsed in one call, without namespace processing."""
+class _NsBuilder(ET.TreeBuilder):
+    """The standard tree builder (namespace processing on), refusing a document type declaration."""
+
+    def doctype(self, name: str, pubid: str | None, system: str | None) -> None:
+        _Builder.doctype(name, system, pubid, 0)
+
+
+#: expat's error codes of names that namespace processing refuses: "invalid token" (``a::b``), "unbound prefix".
+_NS_ERRORS = (4, 27)
+
+
+def _namespaced(root: ET.Element) -> bool:
+    """True if namespace processing renamed an element or an attribute (``{uri}name``)."""
+    return any(el.tag.startswith("{") or any(k.startswith("{") for k in el.attrib) for el in root.iter())
+
+
+def _without_comments(data: bytes) -> bytes:
+    """``data`` with its comments removed (their newlines kept, for the line numbers of later errors).
+
+    Only for the second parse below: CPython's pyexpat hands expat at most 1 MiB per call, and expat
+    older than 2.6 rescans a token cut by a call from its start (quadratic in a huge comment). A file
+    with a CDATA section (where ``<!--`` is text) is left as it is; an unclosed comment is malformed.
+    """
+    if b"<![CDATA[" in data or b"<!--" not in data:
+        return data
+    parts: list[bytes] = []
+    pos = 0
+    while (i := data.find(b"<!--", pos)) >= 0:
+        j = data.find(b"-->", i + 4)
+        if j < 0:
+            line = data.count(b"\n", 0, i) + 1
+            raise _Refused(f"malformed XML (a comment opened at line {line} is not closed)")
+        parts += [data[pos:i], b"\n" * data.count(b"\n", i, j)]
+        pos = j + 3
+    parts.append(data[pos:])
+    return b"".join(parts)
+
+
+def _parse_plain(data: bytes) -> ET.Element:
+    """The root element of a document, without namespace processing (pyexpat, one call)."""
     builder = _Builder()
     parser = expat.ParserCreate()  # no namespace_separator: no namespace processing
     parser.buffer_text = True
@@ -111,8 +154,28 @@ def _parse_bytes(data: bytes) -> ET.Element:
     parser.EndElementHandler = builder.end
     parser.CharacterDataHandler = builder.tree.data
     parser.StartDoctypeDeclHandler = builder.doctype
-    parser.Parse(data, True)
+    parser.Parse(_without_comments(data), True)
     return builder.tree.close()
+
+
+def _parse_bytes(data: bytes) -> ET.Element:
+    """The root element of a document, its names as written (no namespace processing).
+
+    First parsed by ElementTree's C parser, which hands expat the whole file in one call (linear
+    time, whatever the tokens' sizes); it processes namespaces, so a file whose names it refuses
+    (``a::b``, an undeclared prefix) or renames (an ``xmlns`` in use) is parsed again without
+    namespace processing, comments removed first. Only that second parse can be slow: a start tag or
+    processing instruction of many megabytes costs quadratic time with expat older than 2.6.
+    """
+    try:
+        parser = ET.XMLParser(target=_NsBuilder())
+        parser.feed(data)
+        root = parser.close()
+    except ET.ParseError as exc:
+        if exc.code not in _NS_ERRORS:
+            raise expat.ExpatError(str(exc)) from None
+        return _parse_plain(data)
+    return _parse_plain(data) if _namespaced(root) else root
 
 
 def _read_bytes(p: Path) -> bytes:
