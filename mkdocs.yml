@@ -93,15 +93,21 @@ nav:
   - Quickstart: quickstart.md
   - The OpenSim workflow:
       - From files to results: workflow.md
+      - Trials, starts and versions: trials.md
+      - OpenSim files thelen reads: files.md
   - Formulations:
       - Which model, and the decisions: formulations.md
       - opensim2 (OpenSim 2.x), equation by equation: model.md
-      - opensim4 (OpenSim 3.x/4.x), equation by equation: opensim4.md
+      - opensim4 (OpenSim 4.x), equation by equation: opensim4.md
+      - opensim3 and opensim3.0 (OpenSim 3.x): opensim3.md
   - Co-simulation: cosimulation.md
   - Parameter sweeps: sweeps.md
   - Gradients and calibration: gradients.md
   - Valid domain and errors: domain.md
-  - Speed: benchmarks.md
+  - Reliability: reliability.md
+  - Speed:
+      - Benchmarks: benchmarks.md
+      - End to end, as a user feels it: speed.md
   - API reference:
       - api/index.md
       - thelen: api/thelen.md
