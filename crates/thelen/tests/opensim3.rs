@@ -6,12 +6,16 @@
 //! stiffness; 3.x's initialisation against 4.x's on well-posed states.
 
 use thelen::formulation::{Formulation, LaneKernel};
-use thelen::opensim3::equilibrium::{force_velocity_3x, opensim_equilibrium, MsvcRand, OPENSIM3_MAX_ITERATIONS};
+use thelen::opensim3::equilibrium::{
+    force_velocity_3x, opensim_equilibrium, MsvcRand, OPENSIM3_MAX_ITERATIONS,
+};
 use thelen::opensim3::lanes::MuscleLanes as Lanes3;
 use thelen::opensim3::muscle::series_stiffness;
 use thelen::opensim3::{Muscle30, Muscle31, V30, V31};
 use thelen::opensim4::curves::force_velocity;
-use thelen::opensim4::equilibrium::{equilibrium_fiber_length, opensim_equilibrium as opensim_equilibrium_4, OpenSimStatus};
+use thelen::opensim4::equilibrium::{
+    equilibrium_fiber_length, opensim_equilibrium as opensim_equilibrium_4, OpenSimStatus,
+};
 use thelen::opensim4::lanes::MuscleLanes as Lanes4;
 use thelen::opensim4::params::SIGNIFICANT_REAL;
 use thelen::opensim4::{Muscle as Muscle4, MuscleParams};
@@ -54,7 +58,15 @@ fn random_muscle(u: &mut impl FnMut() -> f64) -> MuscleParams {
 /// `L` random muscles and states: excitations in [-0.3, 1.4] (below a_min,
 /// above 1, some exactly a_min, 0 and 1), activation states in [-0.1, 1.2].
 #[allow(clippy::type_complexity)]
-fn random_lanes(u: &mut impl FnMut() -> f64) -> (Vec<MuscleParams>, [f64; L], [[f64; L]; 2], [f64; L], [f64; L]) {
+fn random_lanes(
+    u: &mut impl FnMut() -> f64,
+) -> (
+    Vec<MuscleParams>,
+    [f64; L],
+    [[f64; L]; 2],
+    [f64; L],
+    [f64; L],
+) {
     let ps: Vec<MuscleParams> = (0..L).map(|_| random_muscle(u)).collect();
     let (mut exc, mut y, mut lmt, mut vmt) = ([0.0; L], [[0.0; L]; 2], [0.0; L], [0.0; L]);
     for i in 0..L {
@@ -67,7 +79,11 @@ fn random_lanes(u: &mut impl FnMut() -> f64) -> (Vec<MuscleParams>, [f64; L], [[
             _ => 1.7 * u() - 0.3,
         };
         y[0][i] = 1.3 * u() - 0.1;
-        y[1][i] = if u() < 0.1 { m.min_fiber_length * (0.5 + 0.5 * u()) } else { p.optimal_fiber_length * (0.3 + 1.5 * u()) };
+        y[1][i] = if u() < 0.1 {
+            m.min_fiber_length * (0.5 + 0.5 * u())
+        } else {
+            p.optimal_fiber_length * (0.3 + 1.5 * u())
+        };
         lmt[i] = p.tendon_slack_length * (0.97 + 0.15 * u()) + y[1][i] * (0.8 + 0.2 * u());
         vmt[i] = (2.0 * u() - 1.0) * p.max_contraction_velocity * p.optimal_fiber_length;
     }
@@ -92,10 +108,13 @@ where
         }
         let r = ml.rates(&exc, &y, &lmt, &vmt);
         for i in 0..L {
-            let Ok((da, dl)) = ms[i].derivatives(exc[i], y[0][i], y[1][i], lmt[i], vmt[i]) else { continue };
+            let Ok((da, dl)) = ms[i].derivatives(exc[i], y[0][i], y[1][i], lmt[i], vmt[i]) else {
+                continue;
+            };
             let p = &ps[i];
             let unit = p.max_contraction_velocity * p.optimal_fiber_length;
-            worst_a = worst_a.max((r.d[0][i] - da).abs() / (1.0 / p.activation_time_constant).max(da.abs()));
+            worst_a = worst_a
+                .max((r.d[0][i] - da).abs() / (1.0 / p.activation_time_constant).max(da.abs()));
             worst_l = worst_l.max((r.d[1][i] - dl).abs() / (unit * (1.0 + (dl / unit).abs())));
             n += 1;
         }
@@ -156,7 +175,10 @@ fn opensim3_is_opensim4_at_the_clamped_excitation() {
             l4.set(i, &Muscle4::new(p));
             exc_c[i] = exc[i].clamp(p.minimum_activation, 1.0);
         }
-        let (r3, r4) = (l3.rates(&exc, &y, &lmt, &vmt), l4.rates(&exc_c, &y, &lmt, &vmt));
+        let (r3, r4) = (
+            l3.rates(&exc, &y, &lmt, &vmt),
+            l4.rates(&exc_c, &y, &lmt, &vmt),
+        );
         for i in 0..L {
             for k in 0..2 {
                 assert_eq!(r3.d[k][i].to_bits(), r4.d[k][i].to_bits());
@@ -166,18 +188,37 @@ fn opensim3_is_opensim4_at_the_clamped_excitation() {
             }
             assert_eq!(r3.ok[i], r4.ok[i]);
             let (m3, m4) = (Muscle31::new(&ps[i]), Muscle4::new(&ps[i]));
-            let (d3, d4) = (m3.derivatives(exc[i], y[0][i], y[1][i], lmt[i], vmt[i]), m4.derivatives(exc_c[i], y[0][i], y[1][i], lmt[i], vmt[i]));
+            let (d3, d4) = (
+                m3.derivatives(exc[i], y[0][i], y[1][i], lmt[i], vmt[i]),
+                m4.derivatives(exc_c[i], y[0][i], y[1][i], lmt[i], vmt[i]),
+            );
             let (Ok(d3), Ok(d4)) = (&d3, &d4) else {
                 assert!(d3.is_err() && d4.is_err());
                 continue;
             };
-            assert_eq!((d3.0.to_bits(), d3.1.to_bits()), (d4.0.to_bits(), d4.1.to_bits()));
-            let (mut o3, mut o4) = (vec![0.0; Muscle31::OUTPUTS.len()], vec![0.0; Muscle4::OUTPUTS.len()]);
-            m3.evaluate(y[0][i], y[1][i], lmt[i], exc[i], vmt[i], &mut o3).unwrap();
-            m4.evaluate(y[0][i], y[1][i], lmt[i], exc_c[i], vmt[i], &mut o4).unwrap();
+            assert_eq!(
+                (d3.0.to_bits(), d3.1.to_bits()),
+                (d4.0.to_bits(), d4.1.to_bits())
+            );
+            let (mut o3, mut o4) = (
+                vec![0.0; Muscle31::OUTPUTS.len()],
+                vec![0.0; Muscle4::OUTPUTS.len()],
+            );
+            // a state some of whose quantities do not fit a double is refused by both (docs/reliability.md)
+            let e3 = m3.evaluate(y[0][i], y[1][i], lmt[i], exc[i], vmt[i], &mut o3);
+            let e4 = m4.evaluate(y[0][i], y[1][i], lmt[i], exc_c[i], vmt[i], &mut o4);
+            if e3.is_err() || e4.is_err() {
+                assert_eq!(format!("{e3:?}"), format!("{e4:?}"));
+                continue;
+            }
             for (k, name) in Muscle4::OUTPUTS.iter().enumerate() {
                 if *name != "muscle_stiffness" {
-                    assert!(o3[k].to_bits() == o4[k].to_bits() || (o3[k].is_nan() && o4[k].is_nan()), "{name} {} {}", o3[k], o4[k]);
+                    assert!(
+                        o3[k].to_bits() == o4[k].to_bits() || (o3[k].is_nan() && o4[k].is_nan()),
+                        "{name} {} {}",
+                        o3[k],
+                        o4[k]
+                    );
                 }
             }
             n += 1;
@@ -205,10 +246,19 @@ fn opensim3_holds_a_min() {
 /// excitation settles there (u = 0.01 gives 0.0199, not 0.01).
 #[test]
 fn opensim30_steady_state() {
-    let p = MuscleParams { minimum_activation: 0.01, ..soleus4() };
+    let p = MuscleParams {
+        minimum_activation: 0.01,
+        ..soleus4()
+    };
     let m = Muscle30::new(&p);
     for &exc in &[-0.2, 0.0, 0.01, 0.2, 0.5, 0.9, 1.0, 1.3] {
-        let u_c: f64 = if exc < 0.0 { 0.0 } else if exc > 1.0 { 1.0 } else { exc };
+        let u_c: f64 = if exc < 0.0 {
+            0.0
+        } else if exc > 1.0 {
+            1.0
+        } else {
+            exc
+        };
         let a_ss = 0.01 + 0.99 * u_c;
         let (da, _) = m.derivatives(exc, a_ss, 0.05, 0.3, 0.0).unwrap();
         assert!(da.abs() < 1e-13, "u {exc}: {da}");
@@ -222,23 +272,48 @@ fn opensim30_steady_state() {
     // the deactivation time constant is multiplied by 0.5 + 1.5 a_hat: at a_hat = 0.5, u_c = 0
     let a = 0.01 + 0.99 * 0.5;
     let (da, _) = m.derivatives(0.0, a, 0.05, 0.3, 0.0).unwrap();
-    assert!((da - (-0.5 / (p.deactivation_time_constant * 1.25))).abs() < 1e-12, "{da}");
+    assert!(
+        (da - (-0.5 / (p.deactivation_time_constant * 1.25))).abs() < 1e-12,
+        "{da}"
+    );
     // a simulation from a = 0.5 at u = 0.01 settles at 0.0199
     let ut = [0.0];
     let uc = [[0.01, 0.0, 0.0, 0.0]];
     let lt = [0.0];
     let lc = [[0.3, 0.0, 0.0, 0.0]];
     let inputs = Inputs {
-        excitation: Signal { kind: Kind::Steps, times: &ut, coef: &uc, initial: 0.01 },
-        mtu_length: Signal { kind: Kind::Steps, times: &lt, coef: &lc, initial: 0.3 },
+        excitation: Signal {
+            kind: Kind::Steps,
+            times: &ut,
+            coef: &uc,
+            initial: 0.01,
+        },
+        mtu_length: Signal {
+            kind: Kind::Steps,
+            times: &lt,
+            coef: &lc,
+            initial: 0.3,
+        },
     };
     let t_out = [0.0, 2.0];
-    let opts = Options { rtol: 1e-10, atol: [1e-12, 1e-14], ..Default::default() };
+    let opts = Options {
+        rtol: 1e-10,
+        atol: [1e-12, 1e-14],
+        ..Default::default()
+    };
     let s = simulate_one(&m, &inputs, &t_out, [0.5, 0.05], &opts);
     assert!(s.status.is_ok());
-    assert!((s.activation[1] - 0.0199).abs() < 1e-9, "{}", s.activation[1]);
+    assert!(
+        (s.activation[1] - 0.0199).abs() < 1e-9,
+        "{}",
+        s.activation[1]
+    );
     let s3 = simulate_one(&Muscle31::new(&p), &inputs, &t_out, [0.5, 0.05], &opts);
-    assert!((s3.activation[1] - 0.01).abs() < 1e-9, "{}", s3.activation[1]);
+    assert!(
+        (s3.activation[1] - 0.01).abs() < 1e-9,
+        "{}",
+        s3.activation[1]
+    );
 }
 
 /// The C runtime's rand() of OpenSim 3.x's Windows builds, from its initial seed 1.
@@ -262,7 +337,7 @@ fn series_stiffness_3x() {
     assert_eq!(series_stiffness(0.0, 5.0), 0.0);
     assert_eq!(series_stiffness(0.0, 0.0), 0.0);
     assert_eq!(series_stiffness(-1.0, 1.0), 0.0); // the sum is exactly 0
-    // a tiny sum: 3.x's formula, where 4.5.1+ report 0
+                                                  // a tiny sum: 3.x's formula, where 4.5.1+ report 0
     let (kf, kt) = (1e-20, 1e-20);
     assert!(kf + kt <= SIGNIFICANT_REAL);
     assert_eq!(series_stiffness(kf, kt), 5e-21);
@@ -271,7 +346,10 @@ fn series_stiffness_3x() {
     let mut o = vec![0.0; Muscle31::OUTPUTS.len()];
     m.evaluate(0.4, 0.05, 0.3, 0.5, 0.0, &mut o).unwrap();
     let ix = |name: &str| Muscle31::OUTPUTS.iter().position(|n| *n == name).unwrap();
-    let want = series_stiffness(o[ix("fiber_stiffness_along_tendon")], o[ix("tendon_stiffness")]);
+    let want = series_stiffness(
+        o[ix("fiber_stiffness_along_tendon")],
+        o[ix("tendon_stiffness")],
+    );
     assert_eq!(o[ix("muscle_stiffness")], want);
     assert!(want > 0.0);
 }
@@ -300,7 +378,13 @@ fn force_velocity_inverse_unclamped() {
 /// shorter than slack ends at l_min; the clamped activation is used.
 #[test]
 fn initialisation_agrees_with_4x_where_well_posed() {
-    for p in [soleus4(), MuscleParams { pennation_angle_at_optimal: 0.0, ..soleus4() }] {
+    for p in [
+        soleus4(),
+        MuscleParams {
+            pennation_angle_at_optimal: 0.0,
+            ..soleus4()
+        },
+    ] {
         let m = Muscle4::new(&p);
         let tol = (1e-8 * p.max_isometric_force).max(10.0 * SIGNIFICANT_REAL);
         for k in 0..20 {
@@ -313,11 +397,24 @@ fn initialisation_agrees_with_4x_where_well_posed() {
                 assert!(e3.residual.abs() < tol && e3.iterations < OPENSIM3_MAX_ITERATIONS);
                 // both are roots of a force balance to tol; the fiber lengths within what tol allows
                 let stiff = p.max_isometric_force / p.optimal_fiber_length;
-                assert!((e3.fiber_length - e4.fiber_length).abs() < 1e-4 * p.optimal_fiber_length, "{} {}", e3.fiber_length, e4.fiber_length);
+                assert!(
+                    (e3.fiber_length - e4.fiber_length).abs() < 1e-4 * p.optimal_fiber_length,
+                    "{} {}",
+                    e3.fiber_length,
+                    e4.fiber_length
+                );
                 if v == 0.0 {
                     let exact = equilibrium_fiber_length(&m, a, lmt).unwrap().fiber_length;
-                    assert!((e3.fiber_length - exact).abs() < 10.0 * tol / stiff + 1e-9 * exact, "{} {}", e3.fiber_length, exact);
-                    assert!((e3.fiber_length - e4.fiber_length).abs() < 10.0 * tol / stiff + 1e-9 * exact);
+                    assert!(
+                        (e3.fiber_length - exact).abs() < 10.0 * tol / stiff + 1e-9 * exact,
+                        "{} {}",
+                        e3.fiber_length,
+                        exact
+                    );
+                    assert!(
+                        (e3.fiber_length - e4.fiber_length).abs()
+                            < 10.0 * tol / stiff + 1e-9 * exact
+                    );
                 }
             }
         }
@@ -327,7 +424,10 @@ fn initialisation_agrees_with_4x_where_well_posed() {
     assert_eq!(e.status, OpenSimStatus::MinimumLength);
     assert_eq!(e.fiber_length, m.min_fiber_length);
     // an activation below a_min is used clamped (3.x writes it back)
-    let (lo, at) = (opensim_equilibrium(&m, -0.5, 0.3, 0.0), opensim_equilibrium(&m, 0.01, 0.3, 0.0));
+    let (lo, at) = (
+        opensim_equilibrium(&m, -0.5, 0.3, 0.0),
+        opensim_equilibrium(&m, 0.01, 0.3, 0.0),
+    );
     assert_eq!(lo.fiber_length.to_bits(), at.fiber_length.to_bits());
 }
 
@@ -340,7 +440,8 @@ fn initialisation_failure_is_the_optimal_length() {
     for _ in 0..400 {
         let p = random_muscle(&mut u);
         let m = Muscle4::new(&p);
-        let lmt = p.tendon_slack_length * (1.0 + 3.0 * p.fmax_tendon_strain * u()) + p.optimal_fiber_length * (0.2 + 1.8 * u());
+        let lmt = p.tendon_slack_length * (1.0 + 3.0 * p.fmax_tendon_strain * u())
+            + p.optimal_fiber_length * (0.2 + 1.8 * u());
         let v = (4.0 * u() - 2.0) * p.max_contraction_velocity * p.optimal_fiber_length;
         let e = opensim_equilibrium(&m, 0.02 * u(), lmt, v);
         if e.status == OpenSimStatus::Failed {

@@ -90,7 +90,9 @@ impl<R: lanes::RuleLanes + Default> Formulation for Muscle<R> {
         let stiffness_ok = o[k].is_finite() || !out[k].is_finite();
         out[..OUTPUTS.len()].copy_from_slice(&o);
         let r = muscle::ACTIVATION_RATE;
-        check_finite(&OUTPUTS, out, |q| (q == r && u.is_nan()) || (q == k && stiffness_ok) || (q != r && q != k))
+        check_finite(&OUTPUTS, out, |q| {
+            (q == r && u.is_nan()) || (q == k && stiffness_ok) || (q != r && q != k)
+        })
     }
     #[inline(always)]
     fn derivatives(
