@@ -50,8 +50,10 @@ def _child(code: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", textwrap.dedent(code)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-#: The margin on the 0.2 s of Ctrl-C for the scheduling of a loaded machine (docs/reliability.md).
-SIGNAL_MARGIN = 0.2
+#: The margin on the 0.2 s of Ctrl-C for the scheduling of a loaded machine (docs/reliability.md): with six
+#: test runs on 2 cores (load 12) the evaluate of 30M states stopped after 0.28-1.0 s, most of it the freeing
+#: of its result; the paths this catches ran on for 0.8 s to minutes.
+SIGNAL_MARGIN = 0.3
 
 # (inputs made before the call, the call): several seconds of core work
 LONG_CALLS = {

@@ -136,7 +136,10 @@ impl Formulation for Muscle {
         // every quantity finite; the activation rate is NaN by definition without an excitation, and the
         // stiffness along the tendon (so the muscle's) is not finite where the pennation reaches pi/2
         // (d cos(phi)/dl = h^2 / (l^3 sqrt(1 - h^2/l^2)) is infinite at l = h; OpenSim 4.6's too)
-        let right_angle = || !(1.0 - (self.height * self.height) / (o[1] * o[1]) > 0.0);
+        let right_angle = || {
+            let x = self.height / o[1]; // sin(phi) = h / l, 1 at pi/2
+            !(1.0 - x * x > 0.0)
+        };
         check_finite(&OUTPUTS, out, |k| {
             (k == ACTIVATION_RATE && u.is_nan()) || ((k == FIBER_STIFFNESS_ALONG || k == MUSCLE_STIFFNESS) && right_angle())
         })
