@@ -84,7 +84,9 @@ LONG_CALLS = {
     ),
     "write_sto": (
         "import tempfile, os; path = os.path.join(tempfile.mkdtemp(), 'big.sto'); "
-        "table = (np.arange(1_000_000) * 1e-3, {'a': np.zeros(1_000_000), 'b': np.ones(1_000_000)})",
+        # 11 columns of 4e6 rows (~900 MB of text): seconds even for the Rust formatter, so that the SIGINT
+        # lands in the formatting loop, not in the final fsync (an uninterruptible system call)
+        "table = (np.arange(4_000_000) * 1e-3, {f'c{i}': np.linspace(0, 1 + i, 4_000_000) for i in range(10)})",
         "thelen.io.write_sto(path, table)",
     ),
     "sweep": (

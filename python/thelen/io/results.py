@@ -177,7 +177,7 @@ def write_result(path: str | os.PathLike, result, names: Sequence[str] | None = 
                 raise ValueError(f"{target}: column label {label!r} holds a comma, quote or line break")
         from .sto import _atomic_write
 
-        _atomic_write(target, [",".join(["time", *cols])], np.column_stack([t, *cols.values()]), sep=",", progress=progress)
+        _atomic_write(target, [",".join(["time", *cols])], [t, *cols.values()], sep=",", progress=progress)
         return target
     try:
         import pyarrow  # noqa: F401

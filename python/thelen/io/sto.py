@@ -36,7 +36,7 @@ import os
 import re
 import secrets
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -113,7 +113,11 @@ class StoTable:
             if c.shape != t.shape:
                 raise ValueError(f"StoTable: column {label!r} has shape {c.shape}, time has shape {t.shape}")
             cols.append(c)
-        data = np.column_stack(cols) if cols else np.empty((t.size, 0))
+        data = np.empty((t.size, len(cols)))
+        # filled in blocks of rows, not in one numpy call: a large table stays interruptible (Ctrl-C)
+        for start in range(0, t.size, _ROW_BLOCK):
+            for j, c in enumerate(cols):
+                data[start : start + _ROW_BLOCK, j] = c[start : start + _ROW_BLOCK]
         return cls(t, data, labels, **kwargs)
 
     # -- access ---------------------------------------------------------------
@@ -524,7 +528,7 @@ def write_sto(
         "endheader",
         "\t".join(["time", *table.labels]),
     ]
-    _atomic_write(target, header, np.column_stack([t, table.data]), progress=progress)
+    _atomic_write(target, header, [t, table.data], progress=progress)
     return target
 
 
@@ -552,8 +556,15 @@ def _naming(exc: OSError, target: Path) -> OSError:
     return out
 
 
-def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = "\t", progress: Any = None) -> None:
-    """Write header lines and rows to a temporary file next to target, then os.replace it.
+#: Rows a block of the table is built and formatted in: each step is short, so Ctrl-C is taken between them.
+_ROW_BLOCK = 1 << 16
+
+
+def _atomic_write(target: Path, header: list[str], columns: Sequence[np.ndarray], sep: str = "\t", progress: Any = None) -> None:
+    """Write header lines and the rows of ``columns`` (1-D or 2-D arrays of one
+    length, side by side) to a temporary file next to target, then os.replace it.
+    The rows are stacked and formatted a block at a time (never the whole
+    table in one numpy call: Ctrl-C is taken between blocks).
 
     Any OSError (a full disk, no permission, a missing folder) is raised as the
     same kind of OSError with ``filename`` the target, so that its message names
@@ -568,10 +579,11 @@ def _atomic_write(target: Path, header: list[str], rows: np.ndarray, sep: str = 
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(("\n".join(header) + "\n").encode("utf-8"))
-            total = len(rows)
-            block = max(1, 100_000 // max(1, rows.shape[1] if rows.ndim == 2 else 1))  # ~2 MB of text a block
+            total = len(columns[0])
+            width = sum(c.shape[1] if c.ndim == 2 else 1 for c in columns)
+            block = max(1, 100_000 // max(1, width))  # ~2 MB of text a block
             for start in range(0, total, block):
-                f.write(format_rows(rows[start : start + block], sep))
+                f.write(format_rows(np.column_stack([c[start : start + block] for c in columns]), sep))
                 if progress is not None:
                     progress(min(start + block, total), total)
             f.flush()
