@@ -68,7 +68,11 @@ impl Params<'_> {
             Params::One(a) => {
                 let p = slice(a, "params")?;
                 if p.len() != fields.len() {
-                    return Err(PyValueError::new_err(format!("expected {} parameters, got {}", fields.len(), p.len())));
+                    return Err(PyValueError::new_err(format!(
+                        "expected {} parameters, got {}",
+                        fields.len(),
+                        p.len()
+                    )));
                 }
                 Ok((0..p.len()).map(|k| Column(&p[k..k + 1])).collect())
             }
@@ -78,7 +82,8 @@ impl Params<'_> {
 }
 
 /// A D-dimensional NumPy array of T.
-pub(crate) type Fresh<'py, T, const D: usize> = Bound<'py, PyArray<T, numpy::ndarray::Dim<[usize; D]>>>;
+pub(crate) type Fresh<'py, T, const D: usize> =
+    Bound<'py, PyArray<T, numpy::ndarray::Dim<[usize; D]>>>;
 
 /// A fresh C-contiguous NumPy array of `dims`, its elements written by
 /// `fill` (which must write every one: they start uninitialised) before
@@ -95,9 +100,13 @@ where
 {
     let mut d: [npy_intp; D] = [0; D];
     for k in 0..D {
-        d[k] = npy_intp::try_from(dims[k]).map_err(|_| PyMemoryError::new_err("array too large"))?;
+        d[k] =
+            npy_intp::try_from(dims[k]).map_err(|_| PyMemoryError::new_err("array too large"))?;
     }
-    let len = dims.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).ok_or_else(|| PyMemoryError::new_err("array too large"))?;
+    let len = dims
+        .iter()
+        .try_fold(1usize, |a, &b| a.checked_mul(b))
+        .ok_or_else(|| PyMemoryError::new_err("array too large"))?;
     // SAFETY: NumPy's own constructor (as `PyArray::new` calls it), with its
     // NULL result (an error set) turned into a PyErr; the descriptor's
     // reference is stolen by the call. The new array is C-contiguous with
@@ -115,7 +124,11 @@ where
             ptr::null_mut(),
         );
         let a: Fresh<'py, T, D> = Bound::from_owned_ptr_or_err(py, ptr)?.cast_into_unchecked();
-        let r = if len == 0 { fill(&mut []) } else { fill(std::slice::from_raw_parts_mut(a.data(), len)) };
+        let r = if len == 0 {
+            fill(&mut [])
+        } else {
+            fill(std::slice::from_raw_parts_mut(a.data(), len))
+        };
         Ok((a, r))
     }
 }

@@ -43,14 +43,18 @@ pub(crate) fn check_times(times: Arr<'_>) -> PyResult<(u8, i64)> {
 #[pyfunction]
 pub(crate) fn first_non_finite(values: Arr<'_>) -> PyResult<i64> {
     let v = slice(&values, "values")?;
-    Ok(v.iter().position(|x| !x.is_finite()).map_or(-1, |i| i as i64))
+    Ok(v.iter()
+        .position(|x| !x.is_finite())
+        .map_or(-1, |i| i as i64))
 }
 
 /// The first index of a value below lo or above hi (hi NaN: no upper bound), or -1.
 #[pyfunction]
 pub(crate) fn first_outside(values: Arr<'_>, lo: f64, hi: f64) -> PyResult<i64> {
     let v = slice(&values, "values")?;
-    Ok(v.iter().position(|&x| x < lo || x > hi).map_or(-1, |i| i as i64))
+    Ok(v.iter()
+        .position(|&x| x < lo || x > hi)
+        .map_or(-1, |i| i as i64))
 }
 
 /// The pieces of a signal (`coef`: rows x (K-1) x 4, flat) against its knots (`times`, K)
@@ -60,14 +64,21 @@ pub(crate) fn first_outside(values: Arr<'_>, lo: f64, hi: f64) -> PyResult<i64> 
 /// first piece (row-major) with a non-finite coefficient, or (2, r, i, end, err, scale) for
 /// the first piece that misses its knot.
 #[pyfunction]
-pub(crate) fn check_pieces(times: Arr<'_>, values: Arr<'_>, coef: Arr<'_>, rows: usize, tol: f64)
-    -> PyResult<(u8, i64, i64, f64, f64, f64)> {
+pub(crate) fn check_pieces(
+    times: Arr<'_>,
+    values: Arr<'_>,
+    coef: Arr<'_>,
+    rows: usize,
+    tol: f64,
+) -> PyResult<(u8, i64, i64, f64, f64, f64)> {
     let t = slice(&times, "times")?;
     let y = slice(&values, "values")?;
     let c = coef4(slice(&coef, "coef")?)?;
     let k = t.len();
     if k < 2 || rows == 0 || y.len() != rows * k || c.len() != rows * (k - 1) {
-        return Err(PyValueError::new_err("check_pieces: the arrays' shapes do not agree"));
+        return Err(PyValueError::new_err(
+            "check_pieces: the arrays' shapes do not agree",
+        ));
     }
     let p = k - 1;
     if let Some(j) = c.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
@@ -75,7 +86,10 @@ pub(crate) fn check_pieces(times: Arr<'_>, values: Arr<'_>, coef: Arr<'_>, rows:
     }
     for r in 0..rows {
         let yr = &y[r * k..(r + 1) * k];
-        let scale = yr.iter().fold(0.0f64, |m, x| if x.abs() > m { x.abs() } else { m }).max(f64::MIN_POSITIVE);
+        let scale = yr
+            .iter()
+            .fold(0.0f64, |m, x| if x.abs() > m { x.abs() } else { m })
+            .max(f64::MIN_POSITIVE);
         for (i, q) in c[r * p..(r + 1) * p].iter().enumerate() {
             let h = t[i + 1] - t[i];
             let end = q[0] + h * (q[1] + h * (q[2] + h * q[3]));
@@ -93,22 +107,37 @@ pub(crate) fn check_pieces(times: Arr<'_>, values: Arr<'_>, coef: Arr<'_>, rows:
 /// (which root, row, piece, s, value) of the first extremum inside a piece that leaves the
 /// range, in the order root 0 of every piece (row-major) before root 1; (-1, ...) if none.
 #[pyfunction]
-pub(crate) fn cubic_outside(times: Arr<'_>, coef: Arr<'_>, rows: usize, lo: f64, hi: f64)
-    -> PyResult<(i64, i64, i64, f64, f64)> {
+pub(crate) fn cubic_outside(
+    times: Arr<'_>,
+    coef: Arr<'_>,
+    rows: usize,
+    lo: f64,
+    hi: f64,
+) -> PyResult<(i64, i64, i64, f64, f64)> {
     let t = slice(&times, "times")?;
     let c = coef4(slice(&coef, "coef")?)?;
     if t.len() < 2 || rows == 0 || c.len() != rows * (t.len() - 1) {
-        return Err(PyValueError::new_err("cubic_outside: the arrays' shapes do not agree"));
+        return Err(PyValueError::new_err(
+            "cubic_outside: the arrays' shapes do not agree",
+        ));
     }
     let p = t.len() - 1;
     let root = |q: &[f64; 4], which: usize| -> f64 {
         let (c1, c2, c3) = (q[1], q[2], q[3]);
         if c3 == 0.0 {
-            return if which == 0 && c2 != 0.0 { -c1 / (2.0 * c2) } else { f64::NAN };
+            return if which == 0 && c2 != 0.0 {
+                -c1 / (2.0 * c2)
+            } else {
+                f64::NAN
+            };
         }
         let disc = (2.0 * c2) * (2.0 * c2) - 12.0 * c3 * c1;
         let sq = if disc >= 0.0 { disc.sqrt() } else { f64::NAN };
-        if which == 0 { (-2.0 * c2 + sq) / (6.0 * c3) } else { (-2.0 * c2 - sq) / (6.0 * c3) }
+        if which == 0 {
+            (-2.0 * c2 + sq) / (6.0 * c3)
+        } else {
+            (-2.0 * c2 - sq) / (6.0 * c3)
+        }
     };
     for which in 0..2 {
         for (j, q) in c.iter().enumerate() {

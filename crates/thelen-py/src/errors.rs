@@ -14,20 +14,45 @@ use thelen::ThelenError;
 /// `InvalidParam` is ParameterError, `InvalidInput` InputError,
 /// `NoEquilibrium` EquilibriumError, `Integration` SimulationError, and
 /// `Interrupted` KeyboardInterrupt. The message is the error's `Display`.
-pub(crate) fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &ThelenError, prefix: &str) -> PyResult<Bound<'py, PyAny>> {
+pub(crate) fn error_object<'py>(
+    py: Python<'py>,
+    index: Option<usize>,
+    e: &ThelenError,
+    prefix: &str,
+) -> PyResult<Bound<'py, PyAny>> {
     static ERRORS: PyOnceLock<Py<PyModule>> = PyOnceLock::new();
     if let ThelenError::Interrupted = e {
-        return Ok(PyKeyboardInterrupt::new_err("interrupted").into_value(py).into_bound(py).into_any());
+        return Ok(PyKeyboardInterrupt::new_err("interrupted")
+            .into_value(py)
+            .into_bound(py)
+            .into_any());
     }
-    let errors = ERRORS.get_or_try_init(py, || -> PyResult<Py<PyModule>> { Ok(py.import("thelen.errors")?.unbind()) })?.bind(py);
+    let errors = ERRORS
+        .get_or_try_init(py, || -> PyResult<Py<PyModule>> {
+            Ok(py.import("thelen.errors")?.unbind())
+        })?
+        .bind(py);
     let kw = PyDict::new(py);
     kw.set_item("index", index)?;
     let class = match e {
-        ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected } => {
+        ThelenError::InvalidParam {
+            field,
+            value,
+            expected,
+        }
+        | ThelenError::InvalidInput {
+            field,
+            value,
+            expected,
+        } => {
             kw.set_item("field", *field)?;
             kw.set_item("value", *value)?;
             kw.set_item("expected", *expected)?;
-            if matches!(e, ThelenError::InvalidParam { .. }) { "ParameterError" } else { "InputError" }
+            if matches!(e, ThelenError::InvalidParam { .. }) {
+                "ParameterError"
+            } else {
+                "InputError"
+            }
         }
         ThelenError::NoEquilibrium { reason } => {
             kw.set_item("reason", reason)?;
@@ -37,8 +62,18 @@ pub(crate) fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &Thele
             kw.set_item("t", *t)?;
             kw.set_item("reason", reason)?;
             // the quantity that left its domain, where one did
-            if let Some(ThelenError::InvalidParam { field, value, expected } | ThelenError::InvalidInput { field, value, expected }) =
-                cause.as_deref()
+            if let Some(
+                ThelenError::InvalidParam {
+                    field,
+                    value,
+                    expected,
+                }
+                | ThelenError::InvalidInput {
+                    field,
+                    value,
+                    expected,
+                },
+            ) = cause.as_deref()
             {
                 kw.set_item("field", *field)?;
                 kw.set_item("value", *value)?;
@@ -48,7 +83,9 @@ pub(crate) fn error_object<'py>(py: Python<'py>, index: Option<usize>, e: &Thele
         }
         ThelenError::Interrupted => unreachable!("handled above"),
     };
-    errors.getattr(class)?.call((format!("{prefix}{e}"),), Some(&kw))
+    errors
+        .getattr(class)?
+        .call((format!("{prefix}{e}"),), Some(&kw))
 }
 
 /// A core failure of a batch (the flat index of the state, its error) as

@@ -199,7 +199,11 @@ fn digits17(a: f64) -> Option<(u64, i32)> {
         }
         let up = half == Ordering::Greater || (half == Ordering::Equal && q % 2 == 1);
         let q = q + up as u128;
-        return Some(if q == D17 { (D16 as u64, x + 1) } else { (q as u64, x) });
+        return Some(if q == D17 {
+            (D16 as u64, x + 1)
+        } else {
+            (q as u64, x)
+        });
     }
     None
 }
@@ -209,10 +213,18 @@ fn digits17(a: f64) -> Option<(u64, i32)> {
 /// body. Formatted in parallel (rayon's pool) by blocks of rows, outside the
 /// interpreter's lock.
 #[pyfunction]
-pub(crate) fn format_rows<'py>(py: Python<'py>, values: Arr<'py>, cols: usize, sep: &str) -> PyResult<Bound<'py, PyBytes>> {
+pub(crate) fn format_rows<'py>(
+    py: Python<'py>,
+    values: Arr<'py>,
+    cols: usize,
+    sep: &str,
+) -> PyResult<Bound<'py, PyBytes>> {
     let v = slice(&values, "values")?;
     if cols == 0 || v.len() % cols != 0 {
-        return Err(PyValueError::new_err(format!("format_rows: {} values are not rows of {cols}", v.len())));
+        return Err(PyValueError::new_err(format!(
+            "format_rows: {} values are not rows of {cols}",
+            v.len()
+        )));
     }
     let sep = sep.as_bytes();
     let text: Vec<u8> = py.detach(|| {

@@ -86,7 +86,11 @@ fn param_columns<'a, M: Formulation>(params: &'a [Arr<'_>], n: usize) -> PyResul
 }
 
 /// The parameter columns of the fields `fields`, each checked to fit `n`.
-fn param_columns_of<'a>(fields: &[&str], params: &'a [Arr<'_>], n: usize) -> PyResult<Vec<Column<'a>>> {
+fn param_columns_of<'a>(
+    fields: &[&str],
+    params: &'a [Arr<'_>],
+    n: usize,
+) -> PyResult<Vec<Column<'a>>> {
     if params.len() != fields.len() {
         return Err(PyValueError::new_err(format!(
             "expected {} parameter arrays, got {}",
@@ -104,14 +108,20 @@ fn param_columns_of<'a>(fields: &[&str], params: &'a [Arr<'_>], n: usize) -> PyR
 /// `numpy.empty(shape)` (float64): a failed allocation is Python's MemoryError, not a panic.
 fn empty<'py>(py: Python<'py>, rows: usize, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
     static EMPTY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    let f = EMPTY.get_or_try_init(py, || -> PyResult<Py<PyAny>> { Ok(py.import("numpy")?.getattr("empty")?.unbind()) })?;
-    Ok(f.bind(py).call1(((rows, n),))?.cast_into::<PyArray2<f64>>()?)
+    let f = EMPTY.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("numpy")?.getattr("empty")?.unbind())
+    })?;
+    Ok(f.bind(py)
+        .call1(((rows, n),))?
+        .cast_into::<PyArray2<f64>>()?)
 }
 
 /// `empty` of one row, as a 1-D array.
 fn empty1<'py>(py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
     static EMPTY: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
-    let f = EMPTY.get_or_try_init(py, || -> PyResult<Py<PyAny>> { Ok(py.import("numpy")?.getattr("empty")?.unbind()) })?;
+    let f = EMPTY.get_or_try_init(py, || -> PyResult<Py<PyAny>> {
+        Ok(py.import("numpy")?.getattr("empty")?.unbind())
+    })?;
     Ok(f.bind(py).call1((n,))?.cast_into::<PyArray1<f64>>()?)
 }
 
@@ -180,7 +190,14 @@ fn evaluate<'py>(
     n: usize,
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let states = state_columns(&activation, &fiber_length, &mtu_length, excitation.as_ref(), &mtu_speed, n)?;
+    let states = state_columns(
+        &activation,
+        &fiber_length,
+        &mtu_length,
+        excitation.as_ref(),
+        &mtu_speed,
+        n,
+    )?;
     with_formulation!(formulation, M => {
         let cols = param_columns::<M>(&params, n)?;
         let pc = ParamColumns(&cols);
@@ -252,7 +269,14 @@ fn derivatives<'py>(
     n: usize,
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let states = state_columns(&activation, &fiber_length, &mtu_length, Some(&excitation), &mtu_speed, n)?;
+    let states = state_columns(
+        &activation,
+        &fiber_length,
+        &mtu_length,
+        Some(&excitation),
+        &mtu_speed,
+        n,
+    )?;
     with_formulation!(formulation, M => {
         let cols = param_columns::<M>(&params, n)?;
         let pc = ParamColumns(&cols);
@@ -398,14 +422,36 @@ fn force_velocity_inverse<'py>(
 
 /// One row of a parameter table for Python: (name, symbol, unit,
 /// description, default, (lo, lo_open, hi, hi_open, expected, floor, floor_expected)).
-type ParamRow = (&'static str, &'static str, &'static str, &'static str, f64, (f64, bool, f64, bool, &'static str, f64, &'static str));
+type ParamRow = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    f64,
+    (f64, bool, f64, bool, &'static str, f64, &'static str),
+);
 
 fn param_table(table: &[thelen::params::Field]) -> Vec<ParamRow> {
     table
         .iter()
         .map(|f| {
             let r = &f.range;
-            (f.name, f.symbol, f.unit, f.description, f.default, (r.lo, r.lo_open, r.hi, r.hi_open, r.expected, f.floor, f.floor_expected))
+            (
+                f.name,
+                f.symbol,
+                f.unit,
+                f.description,
+                f.default,
+                (
+                    r.lo,
+                    r.lo_open,
+                    r.hi,
+                    r.hi_open,
+                    r.expected,
+                    f.floor,
+                    f.floor_expected,
+                ),
+            )
         })
         .collect()
 }
@@ -414,12 +460,20 @@ fn param_table(table: &[thelen::params::Field]) -> Vec<ParamRow> {
 /// (`values`: rows * K, flat): coefficients (rows * (K - 1) * 4, flat), as
 /// `thelen::signal::natural_cubic` computes them (O(K) per row).
 #[pyfunction]
-fn natural_cubic<'py>(py: Python<'py>, times: Arr<'py>, values: Arr<'py>, rows: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+fn natural_cubic<'py>(
+    py: Python<'py>,
+    times: Arr<'py>,
+    values: Arr<'py>,
+    rows: usize,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let t = slice(&times, "times")?;
     let y = slice(&values, "values")?;
     let k = t.len();
     if k < 2 || y.len() != rows * k {
-        return Err(PyValueError::new_err(format!("natural_cubic: {} values for {rows} rows of {k} knots (K >= 2)", y.len())));
+        return Err(PyValueError::new_err(format!(
+            "natural_cubic: {} values for {rows} rows of {k} knots (K >= 2)",
+            y.len()
+        )));
     }
     let out = empty1(py, rows * (k - 1) * 4)?;
     {
@@ -441,8 +495,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUTS_OPENSIM4", thelen::opensim4::OUTPUTS.to_vec())?;
     m.add("FIELDS_OPENSIM4", thelen::opensim4::FIELDS.to_vec())?;
     m.add("PARAMS", param_table(&thelen::params::TABLE))?;
-    m.add("PARAMS_OPENSIM4", param_table(&thelen::opensim4::params::TABLE))?;
-    m.add("SIGNIFICANT_REAL", thelen::opensim4::params::SIGNIFICANT_REAL)?;
+    m.add(
+        "PARAMS_OPENSIM4",
+        param_table(&thelen::opensim4::params::TABLE),
+    )?;
+    m.add(
+        "SIGNIFICANT_REAL",
+        thelen::opensim4::params::SIGNIFICANT_REAL,
+    )?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(format::format_rows, m)?)?;
@@ -530,8 +590,10 @@ fn equilibrium_opensim<'py>(
             let mut v = out.readwrite();
             let mut rows = rows_of(&mut v, n).into_iter();
             if let (Some(sf), Some(ss), Some(si)) = (rows.next(), rows.next(), rows.next()) {
-                run(py, threads, equilibrium_size(n), |c| batch::opensim_equilibrium_many::<M>(&pc, a, lmt, vmt, sf, ss, si, c))?
-                    .map_err(|e| batch_error(py, e))?;
+                run(py, threads, equilibrium_size(n), |c| {
+                    batch::opensim_equilibrium_many::<M>(&pc, a, lmt, vmt, sf, ss, si, c)
+                })?
+                .map_err(|e| batch_error(py, e))?;
             }
         }
         Ok(out)

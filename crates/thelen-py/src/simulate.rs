@@ -34,7 +34,13 @@ fn signal_data<'a>(s: &'a PySignal<'_>, name: &str) -> PyResult<SignalData<'a>> 
     use thelen::signal::Kind;
     let s = match s {
         PySignal::Constant(coef, initial) => {
-            return Ok(SignalData { kind: Kind::Constant, times: &[], coef: &coef[..], rows: 1, initial: &initial[..] })
+            return Ok(SignalData {
+                kind: Kind::Constant,
+                times: &[],
+                coef: &coef[..],
+                rows: 1,
+                initial: &initial[..],
+            })
         }
         PySignal::Packed(s) => s,
     };
@@ -99,7 +105,11 @@ impl<'a> SignalData<'a> {
 }
 
 /// What `simulate` returns: the output rows, the stats rows, the statuses (None: all succeeded).
-type SimResult<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<i64>>, Option<Vec<Option<Bound<'py, PyAny>>>>);
+type SimResult<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<i64>>,
+    Option<Vec<Option<Bound<'py, PyAny>>>>,
+);
 
 /// `simulate` of `n` muscles. Lean forms (`args`): `params` one (F,) array
 /// for one muscle's fields, a signal a float for a constant, the initial

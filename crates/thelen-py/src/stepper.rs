@@ -78,9 +78,9 @@ impl Input<'_> {
             Input::Scalar(v) => Ok(Column(&v[..])),
             // SAFETY: a C-contiguous array (checked in `input`), only read while the step
             // runs; the step writes only `out`, which is none of the inputs (checked in `step`).
-            Input::Array(a) => unsafe { a.as_slice() }
-                .map(Column)
-                .map_err(|_| PyValueError::new_err(format!("{name}: expected a contiguous float64 array"))),
+            Input::Array(a) => unsafe { a.as_slice() }.map(Column).map_err(|_| {
+                PyValueError::new_err(format!("{name}: expected a contiguous float64 array"))
+            }),
             Input::Copied(v) => Ok(Column(v)),
         }
     }
@@ -92,7 +92,10 @@ fn input_error(py: Python<'_>, name: &str, message: String, expected: &str) -> P
         let kw = PyDict::new(py);
         kw.set_item("field", name)?;
         kw.set_item("expected", expected)?;
-        let e = py.import("thelen.errors")?.getattr("InputError")?.call((message,), Some(&kw))?;
+        let e = py
+            .import("thelen.errors")?
+            .getattr("InputError")?
+            .call((message,), Some(&kw))?;
         Ok(PyErr::from_value(e))
     };
     make().unwrap_or_else(|e| e)
@@ -100,7 +103,11 @@ fn input_error(py: Python<'_>, name: &str, message: String, expected: &str) -> P
 
 /// Whether `obj` is a bool (Python's, NumPy's, or an array of them): refused where a number is meant.
 fn is_bool(obj: &Bound<'_, PyAny>) -> bool {
-    obj.is_instance_of::<PyBool>() || obj.getattr("dtype").and_then(|d| d.getattr("kind")).is_ok_and(|k| k.extract::<String>().is_ok_and(|k| k == "b"))
+    obj.is_instance_of::<PyBool>()
+        || obj
+            .getattr("dtype")
+            .and_then(|d| d.getattr("kind"))
+            .is_ok_and(|k| k.extract::<String>().is_ok_and(|k| k == "b"))
 }
 
 /// A real number argument (a float, an int, a NumPy scalar; not a bool, a string, None).
@@ -108,14 +115,42 @@ fn number(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<f64> {
     if let Ok(f) = obj.cast::<PyFloat>() {
         return Ok(f.value());
     }
-    let shown = || obj.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+    let shown = || {
+        obj.repr()
+            .map(|r| r.to_string())
+            .unwrap_or_else(|_| "?".into())
+    };
     if is_bool(obj) {
-        return Err(input_error(py, name, format!("{name}: got the bool {}; expected a real number", shown()), "a real number"));
+        return Err(input_error(
+            py,
+            name,
+            format!("{name}: got the bool {}; expected a real number", shown()),
+            "a real number",
+        ));
     }
-    if obj.is_instance_of::<PyString>() || obj.is_none() || obj.is_instance_of::<pyo3::types::PyComplex>() {
-        return Err(input_error(py, name, format!("{name}: got {} ({}); expected a real number", shown(), obj.get_type().name()?), "a real number"));
+    if obj.is_instance_of::<PyString>()
+        || obj.is_none()
+        || obj.is_instance_of::<pyo3::types::PyComplex>()
+    {
+        return Err(input_error(
+            py,
+            name,
+            format!(
+                "{name}: got {} ({}); expected a real number",
+                shown(),
+                obj.get_type().name()?
+            ),
+            "a real number",
+        ));
     }
-    obj.extract::<f64>().map_err(|e| input_error(py, name, format!("{name}: got {}: {e}; expected a real number", shown()), "a real number"))
+    obj.extract::<f64>().map_err(|e| {
+        input_error(
+            py,
+            name,
+            format!("{name}: got {}: {e}; expected a real number", shown()),
+            "a real number",
+        )
+    })
 }
 
 fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Input<'py>> {
@@ -128,22 +163,36 @@ fn input<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<
         }
         // a strided view (a column of an (N, K) array, say): copied here, without NumPy calls
         // SAFETY: only read, while the interpreter is held (nothing else runs to change it).
-        return Ok(Input::Copied(unsafe { a.as_array() }.iter().copied().collect()));
+        return Ok(Input::Copied(
+            unsafe { a.as_array() }.iter().copied().collect(),
+        ));
     }
     if is_bool(obj) {
-        return Err(input_error(py, name, format!("{name}: got a bool; expected a real number or an array of real numbers"), "a real number"));
+        return Err(input_error(
+            py,
+            name,
+            format!("{name}: got a bool; expected a real number or an array of real numbers"),
+            "a real number",
+        ));
     }
     // anything else array-like (ints, lists, 0-d arrays, other dtypes), through NumPy
     let np = py.import("numpy")?;
-    let arr = np
-        .call_method1("asarray", (obj, "float64"))
-        .map_err(|_| input_error(py, name, format!("{name}: expected a real number or an array of real numbers"), "a real number or an array of real numbers"))?;
+    let arr = np.call_method1("asarray", (obj, "float64")).map_err(|_| {
+        input_error(
+            py,
+            name,
+            format!("{name}: expected a real number or an array of real numbers"),
+            "a real number or an array of real numbers",
+        )
+    })?;
     let arr = np.call_method1("ascontiguousarray", (arr,))?;
     let ndim: usize = arr.getattr("ndim")?.extract()?;
     match ndim {
         0 => Ok(Input::Scalar([arr.call_method0("item")?.extract()?])),
         1 => Ok(Input::Array(arr.cast_into::<PyArray1<f64>>()?)),
-        _ => Err(PyValueError::new_err(format!("{name}: expected a scalar or one value per muscle, got {ndim} dimensions"))),
+        _ => Err(PyValueError::new_err(format!(
+            "{name}: expected a scalar or one value per muscle, got {ndim} dimensions"
+        ))),
     }
 }
 
@@ -202,17 +251,33 @@ impl Stepper {
         let l = column(&fiber_length, "fiber_length", n)?;
         let atol_l = column(&atol_fiber_length, "atol", n)?;
         let options: Vec<Options> = (0..n)
-            .map(|i| Options { rtol, atol: [atol_activation, atol_l.at(i)], h_max, max_steps, events, h_init: 0.0 })
+            .map(|i| Options {
+                rtol,
+                atol: [atol_activation, atol_l.at(i)],
+                h_max,
+                max_steps,
+                events,
+                h_init: 0.0,
+            })
             .collect();
         let state: Vec<[f64; 2]> = (0..n).map(|i| [a.at(i), l.at(i)]).collect();
-        fn make<M: Formulation>(params: &[Arr<'_>], n: usize, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64, outputs: &[usize]) -> PyResult<Result<Muscles<M>, StepError>> {
+        fn make<M: Formulation>(
+            params: &[Arr<'_>],
+            n: usize,
+            options: Vec<Options>,
+            state: Vec<[f64; 2]>,
+            time: f64,
+            outputs: &[usize],
+        ) -> PyResult<Result<Muscles<M>, StepError>> {
             let cols = param_columns::<M>(params, n)?;
             let pc = ParamColumns(&cols);
             let mut cache = None;
             let muscles = (0..n).map(|i| pc.muscle_at::<M>(i, &mut cache)).collect();
             let nq = batch::sim_quantities::<M>();
             if let Some(&q) = outputs.iter().find(|&&q| q >= nq) {
-                return Err(PyValueError::new_err(format!("outputs: index {q} is not below {nq}")));
+                return Err(PyValueError::new_err(format!(
+                    "outputs: index {q} is not below {nq}"
+                )));
             }
             Ok(Muscles::new(muscles, options, state, time))
         }
@@ -224,7 +289,12 @@ impl Stepper {
             other => return Err(PyValueError::new_err(format!("unknown formulation {other:?}: expected 'opensim2', 'opensim3', 'opensim3.0' or 'opensim4'"))),
         }
         .map_err(|e| step_error(py, e))?;
-        Ok(Stepper { inner, outputs, threads, last: Stats::default() })
+        Ok(Stepper {
+            inner,
+            outputs,
+            threads,
+            last: Stats::default(),
+        })
     }
 
     /// Advance by `dt`; the outputs at the new time, (N,) for one quantity, else (Q, N).
@@ -250,8 +320,16 @@ impl Stepper {
         };
         let n = each!(&self.inner, m, M => m.len());
         let q = self.outputs.len();
-        let (u, l, v) = (input(py, excitation, "excitation")?, input(py, mtu_length, "mtu_length")?, input(py, mtu_speed, "mtu_speed")?);
-        let (u, l, v) = (u.column("excitation")?, l.column("mtu_length")?, v.column("mtu_speed")?);
+        let (u, l, v) = (
+            input(py, excitation, "excitation")?,
+            input(py, mtu_length, "mtu_length")?,
+            input(py, mtu_speed, "mtu_speed")?,
+        );
+        let (u, l, v) = (
+            u.column("excitation")?,
+            l.column("mtu_length")?,
+            v.column("mtu_speed")?,
+        );
         if let Some(o) = &out {
             if [excitation, mtu_length, mtu_speed].iter().any(|x| x.is(o)) {
                 return Err(PyValueError::new_err("out: must not be one of the inputs"));
@@ -260,9 +338,14 @@ impl Stepper {
         let want: &[usize] = if q == 1 { &[n][..] } else { &[q, n][..] };
         let out = match out {
             Some(o) => {
-                let ok = o.cast::<numpy::PyArrayDyn<f64>>().is_ok_and(|a| a.shape() == want && a.is_c_contiguous() && writeable(a));
+                let ok = o
+                    .cast::<numpy::PyArrayDyn<f64>>()
+                    .is_ok_and(|a| a.shape() == want && a.is_c_contiguous() && writeable(a));
                 if !ok {
-                    let shape = o.getattr("shape").map(|s| s.to_string()).unwrap_or_else(|_| "none".into());
+                    let shape = o
+                        .getattr("shape")
+                        .map(|s| s.to_string())
+                        .unwrap_or_else(|_| "none".into());
                     return Err(PyValueError::new_err(format!(
                         "out: expected a writeable, C-contiguous float64 array of shape {want:?}, got {} of shape {shape}",
                         o.get_type().name()?
@@ -280,27 +363,48 @@ impl Stepper {
         // SAFETY: checked C-contiguous and writeable above; nothing else holds a
         // Rust view of it, and the interpreter is held while a small step runs
         // (a large one releases it, as NumPy's own functions do).
-        let flat = unsafe { arr.as_slice_mut() }.map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
-        let mut rows: Vec<&mut [f64]> = if n == 0 { (0..q).map(|_| &mut [][..]).collect() } else { flat.chunks_mut(n).collect() };
+        let flat = unsafe { arr.as_slice_mut() }
+            .map_err(|_| PyValueError::new_err("out: expected a C-contiguous array"))?;
+        let mut rows: Vec<&mut [f64]> = if n == 0 {
+            (0..q).map(|_| &mut [][..]).collect()
+        } else {
+            flat.chunks_mut(n).collect()
+        };
         let serial = batch::simulate_is_serial(n);
         let here = threads == Some(1) || (threads.is_none() && n <= SERIAL_STEP);
         let result = if long_step(dt, each!(&*inner, m, M => m.h_next())) {
             // maybe long (a large dt for the step sizes): interruptible by Ctrl-C (`run`)
-            run(py, threads, (true, here || serial), |c| each!(inner, m, M => { m.serial = here; m.step(dt, u, l, v, outputs, &mut rows, c) }))?
+            run(
+                py,
+                threads,
+                (true, here || serial),
+                |c| each!(inner, m, M => { m.serial = here; m.step(dt, u, l, v, outputs, &mut rows, c) }),
+            )?
         } else if here {
             // one thread asked for, or too few muscles for a step to be worth sharing (handing
             // it to a pool and back costs more than it saves: 92 muscles at 1 ms, 50 vs 57 ms
             // for 1 s): done here, on this thread
             each!(inner, m, M => { m.serial = true; m.step(dt, u, l, v, outputs, &mut rows, &batch::NEVER) })
         } else {
-            run(py, threads, (false, serial), |c| each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, c)))?
+            run(
+                py,
+                threads,
+                (false, serial),
+                |c| each!(inner, m, M => m.step(dt, u, l, v, outputs, &mut rows, c)),
+            )?
         };
         self.last = result.map_err(|e| step_error(py, e))?;
         Ok(out)
     }
 
     /// Set every state (activation, fiber length: one value or one per muscle) and the time.
-    fn set_state(&mut self, py: Python<'_>, activation: Arr<'_>, fiber_length: Arr<'_>, time: f64) -> PyResult<()> {
+    fn set_state(
+        &mut self,
+        py: Python<'_>,
+        activation: Arr<'_>,
+        fiber_length: Arr<'_>,
+        time: f64,
+    ) -> PyResult<()> {
         let n = each!(&self.inner, m, M => m.len());
         let a = column(&activation, "activation", n)?;
         let l = column(&fiber_length, "fiber_length", n)?;

@@ -26,7 +26,10 @@ pub(crate) fn pool(threads: Option<usize>) -> PyResult<Option<Arc<rayon::ThreadP
     static POOLS: Mutex<Option<HashMap<usize, Arc<rayon::ThreadPool>>>> = Mutex::new(None);
     let Some(k) = threads else { return Ok(None) };
     if k == 0 || k > max_threads() {
-        return Err(PyValueError::new_err(format!("threads must be in [1, {}], got {k}", max_threads())));
+        return Err(PyValueError::new_err(format!(
+            "threads must be in [1, {}], got {k}",
+            max_threads()
+        )));
     }
     let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
     let pools = pools.get_or_insert_with(HashMap::new);
@@ -63,7 +66,11 @@ pub(crate) fn run<T: Send>(
     (long, serial): (bool, bool),
     work: impl FnOnce(&Cancel) -> T + Send,
 ) -> PyResult<T> {
-    let pool = if serial && threads.is_some_and(|k| k >= 1 && k <= max_threads()) { None } else { pool(threads)? };
+    let pool = if serial && threads.is_some_and(|k| k >= 1 && k <= max_threads()) {
+        None
+    } else {
+        pool(threads)?
+    };
     let cancel = Cancel::new(false);
     let exec = |c: &Cancel| match &pool {
         Some(p) => p.install(|| work(c)),
@@ -90,7 +97,10 @@ pub(crate) fn run<T: Send>(
         loop {
             let finished = py.detach(|| {
                 let g = done.0.lock().unwrap_or_else(|e| e.into_inner());
-                let (g, _) = done.1.wait_timeout_while(g, Duration::from_millis(20), |d| !*d).unwrap_or_else(|e| e.into_inner());
+                let (g, _) = done
+                    .1
+                    .wait_timeout_while(g, Duration::from_millis(20), |d| !*d)
+                    .unwrap_or_else(|e| e.into_inner());
                 *g
             });
             if finished {
@@ -102,6 +112,8 @@ pub(crate) fn run<T: Send>(
                 return Err(e);
             }
         }
-        handle.join().map_err(|_| PyRuntimeError::new_err("the computation panicked"))
+        handle
+            .join()
+            .map_err(|_| PyRuntimeError::new_err("the computation panicked"))
     })
 }

@@ -19,7 +19,10 @@ fn time<M: Formulation>(values: &[f64]) {
     let a: Vec<f64> = (0..n).map(|_| rnd()).collect();
     let u: Vec<f64> = (0..n).map(|_| rnd()).collect();
     let lm: Vec<f64> = (0..n).map(|_| 0.03 + 0.05 * rnd()).collect();
-    let lmt: Vec<f64> = lm.iter().map(|&l| 0.25 + 0.9 * l - 0.005 + 0.015 * rnd()).collect();
+    let lmt: Vec<f64> = lm
+        .iter()
+        .map(|&l| 0.25 + 0.9 * l - 0.005 + 0.015 * rnd())
+        .collect();
     let v0 = [0.0];
     let st = StateColumns {
         activation: Column(&a),
@@ -30,11 +33,21 @@ fn time<M: Formulation>(values: &[f64]) {
     };
     let mut da = vec![0.0; n];
     let mut dl = vec![0.0; n];
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     for _ in 0..3 {
         let t = Instant::now();
-        pool.install(|| derivatives_many::<M>(&pc, &st, n, &mut da, &mut dl, &thelen::batch::NEVER)).unwrap();
-        println!("{} {:.1} ns/state", M::NAME, t.elapsed().as_secs_f64() / n as f64 * 1e9);
+        pool.install(|| {
+            derivatives_many::<M>(&pc, &st, n, &mut da, &mut dl, &thelen::batch::NEVER)
+        })
+        .unwrap();
+        println!(
+            "{} {:.1} ns/state",
+            M::NAME,
+            t.elapsed().as_secs_f64() / n as f64 * 1e9
+        );
     }
     println!("{}", dl.iter().sum::<f64>());
 }

@@ -252,7 +252,8 @@ pub fn initial_state<M: Formulation>(job: &Job<M>, t0: f64) -> Result<[f64; 2], 
         job.initial[0]
     };
     let lm = if job.initial[1].is_nan() {
-        job.muscle.checked_equilibrium(a, job.inputs.mtu_length.value(t0))?
+        job.muscle
+            .checked_equilibrium(a, job.inputs.mtu_length.value(t0))?
     } else {
         job.initial[1]
     };
@@ -284,7 +285,9 @@ pub(crate) fn lane_threads(n: usize) -> usize {
 /// compute them by `Formulation::evaluate_light`).
 pub(crate) fn light_outputs<M: Formulation>(wanted: &[usize]) -> bool {
     let ns = SIM_STATES_AND_INPUTS.len();
-    wanted.iter().all(|&q| q < ns || M::LIGHT.contains(&M::OUTPUTS[q - ns]))
+    wanted
+        .iter()
+        .all(|&q| q < ns || M::LIGHT.contains(&M::OUTPUTS[q - ns]))
 }
 
 /// Every quantity of one output time `t` (`sim_outputs()` order) into
@@ -315,10 +318,18 @@ pub(crate) fn output_row<M: Formulation>(
             m.evaluate_integrated(a, lm, lmt, u, vmt, &mut vals[ns..])
         };
         if let Err(e) = r {
-            failure = Some(ThelenError::Integration { t, reason: format!("the state left the model's domain: {e}"), cause: Some(Box::new(e)) });
+            failure = Some(ThelenError::Integration {
+                t,
+                reason: format!("the state left the model's domain: {e}"),
+                cause: Some(Box::new(e)),
+            });
         }
     }
-    let (a, lm) = if ended || failure.is_some() { (f64::NAN, f64::NAN) } else { (a, lm) };
+    let (a, lm) = if ended || failure.is_some() {
+        (f64::NAN, f64::NAN)
+    } else {
+        (a, lm)
+    };
     if a.is_nan() {
         vals[ns..ns + nq].fill(f64::NAN);
     }
@@ -362,47 +373,63 @@ pub fn simulate_some<M: Formulation>(
     let ptrs: Vec<Out> = out.iter_mut().map(|o| Out(o.as_mut_ptr())).collect();
     // the states of muscle i at the output times, then every output quantity;
     // an output state outside the model's domain ends the results there (the error)
-    let write_row = |i: usize, job: &Job<M>, sol: &simulate::Solution| -> (Option<ThelenError>, Option<f64>) {
-        let ptrs = &ptrs;
-        let exc = &job.inputs.excitation;
-        let mtu = &job.inputs.mtu_length;
-        let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
-        let (mut cu, mut cl) = (0usize, 0usize);
-        let mut failure = None;
-        let mut last_finite = None;
-        for (j, &t) in t_out.iter().enumerate() {
-            if j % 64 == 0 && cancelled(cancel) {
-                // Ctrl-C: the results are dropped, the rest is not worth computing
-                return (Some(ThelenError::Interrupted), None);
+    let write_row =
+        |i: usize, job: &Job<M>, sol: &simulate::Solution| -> (Option<ThelenError>, Option<f64>) {
+            let ptrs = &ptrs;
+            let exc = &job.inputs.excitation;
+            let mtu = &job.inputs.mtu_length;
+            let mut vals = [0.0; MAX_OUTPUTS + SIM_STATES_AND_INPUTS.len()];
+            let (mut cu, mut cl) = (0usize, 0usize);
+            let mut failure = None;
+            let mut last_finite = None;
+            for (j, &t) in t_out.iter().enumerate() {
+                if j % 64 == 0 && cancelled(cancel) {
+                    // Ctrl-C: the results are dropped, the rest is not worth computing
+                    return (Some(ThelenError::Interrupted), None);
+                }
+                // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
+                let (u, _) = exc.at_sorted(t, &mut cu);
+                let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
+                let y = [sol.activation[j], sol.fiber_length[j]];
+                let f = output_row(
+                    &job.muscle,
+                    light,
+                    t,
+                    y,
+                    [u, lmt, vmt],
+                    failure.is_some(),
+                    &mut vals,
+                );
+                failure = failure.or(f);
+                if failure.is_none() && !vals[0].is_nan() {
+                    last_finite = Some(t);
+                }
+                for (k, &q) in wanted.iter().enumerate() {
+                    // SAFETY: row i belongs to this task only.
+                    unsafe { *ptrs[k].0.add(i * nt + j) = vals[q] };
+                }
             }
-            // t_out is increasing: walk the pieces (the values of `value`, `derivative`)
-            let (u, _) = exc.at_sorted(t, &mut cu);
-            let (lmt, vmt) = mtu.at_sorted(t, &mut cl);
-            let y = [sol.activation[j], sol.fiber_length[j]];
-            let f = output_row(&job.muscle, light, t, y, [u, lmt, vmt], failure.is_some(), &mut vals);
-            failure = failure.or(f);
-            if failure.is_none() && !vals[0].is_nan() {
-                last_finite = Some(t);
-            }
-            for (k, &q) in wanted.iter().enumerate() {
-                // SAFETY: row i belongs to this task only.
-                unsafe { *ptrs[k].0.add(i * nt + j) = vals[q] };
-            }
-        }
-        (failure, last_finite)
-    };
+            (failure, last_finite)
+        };
     // Each thread integrates its own lanes (`simulate::simulate_from`) and
     // draws the muscles from one shared counter, one at a time as its lanes
     // free up (a muscle's start state is computed when it is drawn): the
     // threads stay busy until the last muscles, whatever each one costs.
     let next = AtomicUsize::new(0);
     let run_thread = || -> Vec<(usize, simulate::Stats, Result<(), ThelenError>)> {
-        let mut source = Shared { jobs, next: &next, t0: t_out[0] };
+        let mut source = Shared {
+            jobs,
+            next: &next,
+            t0: t_out[0],
+        };
         let mut done = Vec::new();
         simulate::simulate_from(&mut source, t_out, cancel, |i, sol| {
             // an interrupted muscle's rows are not written (the call raises KeyboardInterrupt)
-            let (failure, last_finite) =
-                if cancelled(cancel) { (Some(ThelenError::Interrupted), None) } else { write_row(i, &jobs[i], &sol) };
+            let (failure, last_finite) = if cancelled(cancel) {
+                (Some(ThelenError::Interrupted), None)
+            } else {
+                write_row(i, &jobs[i], &sol)
+            };
             // a result outside the domain is earlier than an integration failure (the states are NaN after that)
             let st = match failure {
                 Some(e) => Err(e),
@@ -419,8 +446,9 @@ pub fn simulate_some<M: Formulation>(
         1 => vec![run_thread()],
         k => (0..k).into_par_iter().map(|_| run_thread()).collect(),
     };
-    let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> =
-        (0..n).map(|_| (simulate::Stats::default(), Err(ThelenError::Interrupted))).collect();
+    let mut status: Vec<(simulate::Stats, Result<(), ThelenError>)> = (0..n)
+        .map(|_| (simulate::Stats::default(), Err(ThelenError::Interrupted)))
+        .collect();
     for (i, stats, st) in parts.into_iter().flatten() {
         status[i] = (stats, st);
     }
@@ -432,11 +460,13 @@ pub fn simulate_some<M: Formulation>(
 /// that, the reason says when.
 fn at_last_finite(e: ThelenError, last_finite: Option<f64>) -> ThelenError {
     match (e, last_finite) {
-        (ThelenError::Integration { t, reason, cause }, Some(tl)) if tl < t => ThelenError::Integration {
-            t: tl,
-            reason: format!("{reason} (at t = {t:?} s, after this last finite output)"),
-            cause,
-        },
+        (ThelenError::Integration { t, reason, cause }, Some(tl)) if tl < t => {
+            ThelenError::Integration {
+                t: tl,
+                reason: format!("{reason} (at t = {t:?} s, after this last finite output)"),
+                cause,
+            }
+        }
         (e, _) => e,
     }
 }
@@ -455,7 +485,10 @@ impl<'a, M: Formulation> simulate::JobSource<'a, M> for Shared<'_, 'a, M> {
     fn next(&mut self) -> Option<(usize, Result<simulate::Job<'a, M>, ThelenError>)> {
         let i = self.skip()?;
         let job = &self.jobs[i];
-        Some((i, initial_state(job, self.t0).map(|y0| (job.muscle, job.inputs, y0, job.options))))
+        Some((
+            i,
+            initial_state(job, self.t0).map(|y0| (job.muscle, job.inputs, y0, job.options)),
+        ))
     }
     fn skip(&mut self) -> Option<usize> {
         let i = self.next.fetch_add(1, Ordering::Relaxed);
@@ -548,7 +581,9 @@ pub fn opensim_equilibrium_many<M: crate::opensim4::equilibrium::OpenSimInit>(
             let mut lm = e.fiber_length;
             // an end outside the model's domain (a zero fiber, a negative tendon) is no result
             // (3.x's failure ends at l_o, a result too: checked as well)
-            if (code < 2.0 || !M::FAILURE_IS_ERROR) && accepted_equilibrium(&m, activation.at(i), mtu_length.at(i), lm).is_err() {
+            if (code < 2.0 || !M::FAILURE_IS_ERROR)
+                && accepted_equilibrium(&m, activation.at(i), mtu_length.at(i), lm).is_err()
+            {
                 code = 3.0;
                 lm = f64::NAN;
             }

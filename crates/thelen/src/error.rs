@@ -22,7 +22,11 @@ pub enum ThelenError {
     NoEquilibrium { reason: String },
     /// The integrator could not continue; `reason` says why, at time `t`;
     /// `cause`: the error of the state that left the model's domain, if one did.
-    Integration { t: f64, reason: String, cause: Option<Box<ThelenError>> },
+    Integration {
+        t: f64,
+        reason: String,
+        cause: Option<Box<ThelenError>>,
+    },
     /// The caller asked the work to stop (`batch::Cancel`).
     Interrupted,
 }

@@ -114,5 +114,9 @@ pub fn ln_polynomial(x: f64) -> f64 {
     let r = k * LN2_HI + (f - (hfsq - (s * (hfsq + big_r) + k * LN2_LO)));
     let r = if x == 0.0 { f64::NEG_INFINITY } else { r };
     let r = if x == f64::INFINITY { f64::INFINITY } else { r };
-    if x >= 0.0 { r } else { f64::NAN }
+    if x >= 0.0 {
+        r
+    } else {
+        f64::NAN
+    }
 }

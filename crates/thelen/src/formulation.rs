@@ -76,8 +76,21 @@ pub trait Formulation: Copy + Debug + Send + Sync + 'static {
         mtu_speed: f64,
         out: &mut [f64],
     ) -> Result<(), ThelenError> {
-        Self::check_state(activation, fiber_length, mtu_length, Some(excitation), mtu_speed)?;
-        self.evaluate(activation, fiber_length, mtu_length, excitation, mtu_speed, out)
+        Self::check_state(
+            activation,
+            fiber_length,
+            mtu_length,
+            Some(excitation),
+            mtu_speed,
+        )?;
+        self.evaluate(
+            activation,
+            fiber_length,
+            mtu_length,
+            excitation,
+            mtu_speed,
+            out,
+        )
     }
     /// The outputs [`Formulation::evaluate_light`] computes (the others it leaves NaN).
     const LIGHT: &'static [&'static str] = &[];
@@ -93,7 +106,14 @@ pub trait Formulation: Copy + Debug + Send + Sync + 'static {
         mtu_speed: f64,
         out: &mut [f64],
     ) -> Result<(), ThelenError> {
-        self.evaluate_integrated(activation, fiber_length, mtu_length, excitation, mtu_speed, out)
+        self.evaluate_integrated(
+            activation,
+            fiber_length,
+            mtu_length,
+            excitation,
+            mtu_speed,
+            out,
+        )
     }
     /// The integrated state (a, lM) as a simulation reports it (the
     /// formulation's projection of the integrator's roundoff; the identity
@@ -117,7 +137,8 @@ pub trait Formulation: Copy + Debug + Send + Sync + 'static {
     /// [`Formulation::evaluate`] accepts with every quantity finite
     /// ([`accepted_equilibrium`]): what every caller reports or starts from.
     fn checked_equilibrium(&self, activation: f64, mtu_length: f64) -> Result<f64, ThelenError> {
-        self.equilibrium(activation, mtu_length).and_then(|lm| accepted_equilibrium(self, activation, mtu_length, lm))
+        self.equilibrium(activation, mtu_length)
+            .and_then(|lm| accepted_equilibrium(self, activation, mtu_length, lm))
     }
     /// [`Formulation::equilibrium`] of several problems (`muscles` of
     /// length 1: shared by all); a formulation may solve them side by side.
@@ -159,14 +180,21 @@ pub trait LaneKernel<const L: usize, M>: Copy + Default {
 /// (`activation`, `lm`, `mtu_length`) is one [`Formulation::evaluate`]
 /// accepts with every quantity finite; else `NoEquilibrium` saying why
 /// (docs/reliability.md: an equilibrium is a result only inside the domain).
-pub fn accepted_equilibrium<M: Formulation>(m: &M, activation: f64, mtu_length: f64, lm: f64) -> Result<f64, ThelenError> {
+pub fn accepted_equilibrium<M: Formulation>(
+    m: &M,
+    activation: f64,
+    mtu_length: f64,
+    lm: f64,
+) -> Result<f64, ThelenError> {
     let mut out = [0.0; MAX_OUTPUTS];
     let checked = M::check_state(activation, lm, mtu_length, None, 0.0)
         .and_then(|_| m.evaluate(activation, lm, mtu_length, f64::NAN, 0.0, &mut out));
     match checked {
         Ok(()) => Ok(lm),
         Err(e) => Err(ThelenError::NoEquilibrium {
-            reason: format!("the isometric fiber length found, {lm:?} m, is outside the model's domain ({e})"),
+            reason: format!(
+                "the isometric fiber length found, {lm:?} m, is outside the model's domain ({e})"
+            ),
         }),
     }
 }
@@ -176,20 +204,32 @@ pub fn accepted_equilibrium<M: Formulation>(m: &M, activation: f64, mtu_length: 
 /// result does not fit a double is no result (docs/reliability.md).
 /// `skip(k)`: output `k` may be non-finite by definition (documented).
 #[inline(always)]
-pub(crate) fn check_finite(names: &[&'static str], out: &[f64], skip: impl Fn(usize) -> bool) -> Result<(), ThelenError> {
+pub(crate) fn check_finite(
+    names: &[&'static str],
+    out: &[f64],
+    skip: impl Fn(usize) -> bool,
+) -> Result<(), ThelenError> {
     if out[..names.len()].iter().all(|x| x.is_finite()) {
         return Ok(());
     }
     for (k, (&name, &x)) in names.iter().zip(out.iter()).enumerate() {
         if !x.is_finite() && !skip(k) {
-            return Err(bad(name, x, "finite (the state's result does not fit a double)"));
+            return Err(bad(
+                name,
+                x,
+                "finite (the state's result does not fit a double)",
+            ));
         }
     }
     Ok(())
 }
 
 fn bad(field: &'static str, value: f64, expected: &'static str) -> ThelenError {
-    ThelenError::InvalidInput { field, value, expected }
+    ThelenError::InvalidInput {
+        field,
+        value,
+        expected,
+    }
 }
 
 /// The checks of one state both formulations make, in one order
@@ -205,8 +245,11 @@ pub(crate) fn check_state_of(
     excitation: Option<f64>,
     mtu_speed: f64,
 ) -> Result<(), ThelenError> {
-    let (ok, expected): (fn(f64) -> bool, _) =
-        if unit { (|x| x >= 0.0 && x <= 1.0, "in [0, 1]") } else { (|x: f64| x.is_finite(), "finite") };
+    let (ok, expected): (fn(f64) -> bool, _) = if unit {
+        (|x| x >= 0.0 && x <= 1.0, "in [0, 1]")
+    } else {
+        (|x: f64| x.is_finite(), "finite")
+    };
     if !ok(activation) {
         return Err(bad("activation", activation, expected));
     }
@@ -229,7 +272,11 @@ pub(crate) fn check_state_of(
 
 /// A muscle-tendon length shorter than the fiber's projection.
 pub(crate) fn short_mtu(mtu_length: f64) -> ThelenError {
-    bad("mtu_length", mtu_length, "at least the fiber's projection lM cos(alpha) (tendon length >= 0)")
+    bad(
+        "mtu_length",
+        mtu_length,
+        "at least the fiber's projection lM cos(alpha) (tendon length >= 0)",
+    )
 }
 
 /// A fiber so long that the active force-length underflows (to 0 or a

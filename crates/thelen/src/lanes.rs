@@ -17,8 +17,8 @@
 #![allow(clippy::needless_range_loop, clippy::manual_clamp)] // index loops over lanes: what the vectorizer sees; NaN-propagating selects
 
 use crate::curves::{EPSILON, EXTRAP, FTOE, KTOE, TENDON_FLOOR};
-use crate::muscle::{cos_from_width_ratio, Muscle, SINGULAR_FORCE};
 use crate::fastmath::exp_polynomial;
+use crate::muscle::{cos_from_width_ratio, Muscle, SINGULAR_FORCE};
 
 /// Which vector instructions `simulate::simulate_many_on` and
 /// `equilibrium::solve_group_on` compile their lanes for (a test hook: every
@@ -134,13 +134,17 @@ impl Spline<'_> {
     #[inline]
     fn piece(&self, t: f64) -> usize {
         let (n, k) = (self.coef.len(), self.last.get());
-        let holds = |k: usize| (k == 0 || self.times[k] < t) && (k + 1 == n || t <= self.times[k + 1]);
+        let holds =
+            |k: usize| (k == 0 || self.times[k] < t) && (k + 1 == n || t <= self.times[k + 1]);
         let k = if holds(k) {
             k
         } else if k + 1 < n && holds(k + 1) {
             k + 1
         } else {
-            self.times.partition_point(|&x| x < t).saturating_sub(1).min(n - 1)
+            self.times
+                .partition_point(|&x| x < t)
+                .saturating_sub(1)
+                .min(n - 1)
         };
         self.last.set(k);
         k
@@ -206,11 +210,7 @@ impl<'a, const L: usize> PieceLanes<'a, L> {
         }
         let (mut v, mut dv) = ([0.0; L], [0.0; L]);
         for i in 0..L {
-            let s = if self.constant[i] {
-                0.0
-            } else {
-                t[i] - t0[i]
-            };
+            let s = if self.constant[i] { 0.0 } else { t[i] - t0[i] };
             let c = [cs[0][i], cs[1][i], cs[2][i], cs[3][i]];
             v[i] = c[0] + s * (c[1] + s * (c[2] + s * c[3]));
             dv[i] = c[1] + s * (2.0 * c[2] + s * 3.0 * c[3]);

@@ -4,7 +4,10 @@
 //! `lanes` and `equilibrium`.
 
 use crate::error::ThelenError;
-use crate::formulation::{accepted_equilibrium, check_finite, check_state_of, no_active_force, short_mtu, Formulation, LaneKernel};
+use crate::formulation::{
+    accepted_equilibrium, check_finite, check_state_of, no_active_force, short_mtu, Formulation,
+    LaneKernel,
+};
 use crate::lanes::{MuscleLanes, Rates};
 use crate::muscle::{self, Muscle, OUTPUTS};
 use crate::params::{MuscleParams, FIELDS};
@@ -44,7 +47,14 @@ pub fn check_state(
     excitation: Option<f64>,
     mtu_speed: f64,
 ) -> Result<(), ThelenError> {
-    check_state_of(true, activation, fiber_length, mtu_length, excitation, mtu_speed)
+    check_state_of(
+        true,
+        activation,
+        fiber_length,
+        mtu_length,
+        excitation,
+        mtu_speed,
+    )
 }
 
 impl Formulation for Muscle {
@@ -89,7 +99,15 @@ impl Formulation for Muscle {
         finite(&o, u, out)
     }
     #[inline(always)]
-    fn evaluate_integrated(&self, a: f64, lm: f64, lmt: f64, u: f64, vmt: f64, out: &mut [f64]) -> Result<(), ThelenError> {
+    fn evaluate_integrated(
+        &self,
+        a: f64,
+        lm: f64,
+        lmt: f64,
+        u: f64,
+        vmt: f64,
+        out: &mut [f64],
+    ) -> Result<(), ThelenError> {
         check_state(a, lm, lmt, Some(u), vmt)?;
         let mut o = muscle::evaluate_muscle(self, a, lm, lmt, u, vmt);
         in_domain(&o, lm, lmt)?;
@@ -131,7 +149,10 @@ impl Formulation for Muscle {
         }
         // evaluate's domain (`in_domain`): the fiber velocity finite, and the
         // force-velocity multiplier F^CE / Fa where defined (off pennation pi/2)
-        if !dl.is_finite() || (!k.contractile_force.is_nan() && !(k.contractile_force / k.active_force).is_finite()) {
+        if !dl.is_finite()
+            || (!k.contractile_force.is_nan()
+                && !(k.contractile_force / k.active_force).is_finite())
+        {
             return Err(no_active_force(lm));
         }
         check_finite(&["activation_rate"], &[da], |_| false)?;

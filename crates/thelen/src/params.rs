@@ -57,12 +57,26 @@ pub struct Range {
 
 impl Range {
     /// `> 0`.
-    pub const POSITIVE: Range = Range { lo: 0.0, lo_open: true, hi: f64::INFINITY, hi_open: true, expected: "> 0" };
+    pub const POSITIVE: Range = Range {
+        lo: 0.0,
+        lo_open: true,
+        hi: f64::INFINITY,
+        hi_open: true,
+        expected: "> 0",
+    };
 
     /// Whether `x` is inside (NaN never is).
     #[inline]
     pub fn contains(&self, x: f64) -> bool {
-        (if self.lo_open { x > self.lo } else { x >= self.lo }) && (if self.hi_open { x < self.hi } else { x <= self.hi })
+        (if self.lo_open {
+            x > self.lo
+        } else {
+            x >= self.lo
+        }) && (if self.hi_open {
+            x < self.hi
+        } else {
+            x <= self.hi
+        })
     }
 }
 
@@ -108,7 +122,11 @@ impl Field {
         } else {
             return Ok(());
         };
-        Err(ThelenError::InvalidParam { field: self.name, value: x, expected })
+        Err(ThelenError::InvalidParam {
+            field: self.name,
+            value: x,
+            expected,
+        })
     }
 }
 
@@ -137,14 +155,34 @@ pub const fn defaults<const N: usize>(table: &[Field; N]) -> [f64; N] {
     out
 }
 
-const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
-    Field { name, symbol, unit, description, default, range, floor: f64::MIN_POSITIVE, floor_expected: NORMAL }
+const fn field(
+    name: &'static str,
+    symbol: &'static str,
+    unit: &'static str,
+    description: &'static str,
+    default: f64,
+    range: Range,
+) -> Field {
+    Field {
+        name,
+        symbol,
+        unit,
+        description,
+        default,
+        range,
+        floor: f64::MIN_POSITIVE,
+        floor_expected: NORMAL,
+    }
 }
 
 impl Field {
     /// This field with the smallest non-zero magnitude `floor` (`expected`: it in words).
     pub const fn with_floor(self, floor: f64, expected: &'static str) -> Field {
-        Field { floor, floor_expected: expected, ..self }
+        Field {
+            floor,
+            floor_expected: expected,
+            ..self
+        }
     }
 }
 
@@ -164,38 +202,164 @@ pub const KSHAPE_PASSIVE_FLOOR: (f64, &str) =
     (1e-8, ">= 1e-8 (the passive force-length divides by exp(kshape_passive) - 1, which is 0 below 1.1e-16 and inexact below 1e-8)");
 
 /// `[0, pi/2)` rad: the pennation angle at the optimal fiber length.
-pub const PENNATION_RANGE: Range =
-    Range { lo: 0.0, lo_open: false, hi: std::f64::consts::FRAC_PI_2, hi_open: true, expected: "in [0, pi/2) rad" };
+pub const PENNATION_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: false,
+    hi: std::f64::consts::FRAC_PI_2,
+    hi_open: true,
+    expected: "in [0, pi/2) rad",
+};
 /// `(0, ln(f64::MAX)]`: the passive shape factor, whose `exp` must be finite.
-pub const KSHAPE_PASSIVE_RANGE: Range =
-    Range { lo: 0.0, lo_open: true, hi: LOG_MAX, hi_open: false, expected: "in (0, 709.78] (exp(kshape_passive) must be finite)" };
+pub const KSHAPE_PASSIVE_RANGE: Range = Range {
+    lo: 0.0,
+    lo_open: true,
+    hi: LOG_MAX,
+    hi_open: false,
+    expected: "in (0, 709.78] (exp(kshape_passive) must be finite)",
+};
 /// `> 1`: F_len, the maximum normalized force when lengthening.
-pub const FLEN_RANGE: Range = Range { lo: 1.0, lo_open: true, hi: f64::INFINITY, hi_open: true, expected: "> 1" };
+pub const FLEN_RANGE: Range = Range {
+    lo: 1.0,
+    lo_open: true,
+    hi: f64::INFINITY,
+    hi_open: true,
+    expected: "> 1",
+};
 
 /// The parameters of the `"opensim2"` formulation, in the order of the
 /// struct's fields (and of every array of them). Defaults: the opensim2
 /// constants of docs/model.md §1 and, for the four per-muscle parameters,
 /// the OpenSim class constructor's values.
 pub const TABLE: [Field; 15] = [
-    field("max_isometric_force", "F0", "N", "F_0^M, the maximum isometric force (OpenSim constructor default)", 1000.0, Range::POSITIVE),
-    field("optimal_fiber_length", "l0", "m", "l_0^M, the optimal fiber length (OpenSim constructor default)", 0.1, Range::POSITIVE),
-    field("tendon_slack_length", "lTs", "m", "l_s^T, the tendon slack length (OpenSim constructor default)", 0.2, Range::POSITIVE),
-    field("pennation_angle_at_optimal", "alpha0", "rad", "alpha_0, the pennation angle at the optimal fiber length (OpenSim constructor default)", 0.0, PENNATION_RANGE),
-    field("activation_time_constant", "tau_act", "s", "tau_act, the activation time constant", 0.01, Range::POSITIVE),
-    field("deactivation_time_constant", "tau_deact", "s", "tau_deact, the deactivation time constant", 0.04, Range::POSITIVE),
-    field("vmax", "Vmax", "l0/s", "the maximum contraction velocity at full activation (Vmax = Vmax0 + a (Vmax - Vmax0))", 10.0, Range::POSITIVE),
-    field("vmax0", "Vmax0", "l0/s", "the maximum contraction velocity at zero activation", 5.0, Range::POSITIVE),
-    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.033, Range::POSITIVE)
-        .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
-    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE)
-        .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
-    field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.5, Range::POSITIVE),
-    field("kshape_passive", "kPE", "", "k^PE, the exponential shape factor of the passive force-length", 4.0, KSHAPE_PASSIVE_RANGE)
-        .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
-    field("damping", "damping", "", "xi, the passive damping of the inverse force-velocity", 0.05,
-        Range { lo: 0.0, lo_open: false, hi: f64::INFINITY, hi_open: true, expected: ">= 0" }),
-    field("af", "Af", "", "A_f, the force-velocity shape factor", 0.3, Range::POSITIVE),
-    field("flen", "Flen", "", "F_len^M, the maximum normalized force when lengthening", 1.8, FLEN_RANGE),
+    field(
+        "max_isometric_force",
+        "F0",
+        "N",
+        "F_0^M, the maximum isometric force (OpenSim constructor default)",
+        1000.0,
+        Range::POSITIVE,
+    ),
+    field(
+        "optimal_fiber_length",
+        "l0",
+        "m",
+        "l_0^M, the optimal fiber length (OpenSim constructor default)",
+        0.1,
+        Range::POSITIVE,
+    ),
+    field(
+        "tendon_slack_length",
+        "lTs",
+        "m",
+        "l_s^T, the tendon slack length (OpenSim constructor default)",
+        0.2,
+        Range::POSITIVE,
+    ),
+    field(
+        "pennation_angle_at_optimal",
+        "alpha0",
+        "rad",
+        "alpha_0, the pennation angle at the optimal fiber length (OpenSim constructor default)",
+        0.0,
+        PENNATION_RANGE,
+    ),
+    field(
+        "activation_time_constant",
+        "tau_act",
+        "s",
+        "tau_act, the activation time constant",
+        0.01,
+        Range::POSITIVE,
+    ),
+    field(
+        "deactivation_time_constant",
+        "tau_deact",
+        "s",
+        "tau_deact, the deactivation time constant",
+        0.04,
+        Range::POSITIVE,
+    ),
+    field(
+        "vmax",
+        "Vmax",
+        "l0/s",
+        "the maximum contraction velocity at full activation (Vmax = Vmax0 + a (Vmax - Vmax0))",
+        10.0,
+        Range::POSITIVE,
+    ),
+    field(
+        "vmax0",
+        "Vmax0",
+        "l0/s",
+        "the maximum contraction velocity at zero activation",
+        5.0,
+        Range::POSITIVE,
+    ),
+    field(
+        "fmax_tendon_strain",
+        "eps0T",
+        "",
+        "eps_0^T, the tendon strain at the maximum isometric force",
+        0.033,
+        Range::POSITIVE,
+    )
+    .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
+    field(
+        "fmax_muscle_strain",
+        "eps0M",
+        "",
+        "eps_0^M, the passive fiber strain at the maximum isometric force",
+        0.6,
+        Range::POSITIVE,
+    )
+    .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
+    field(
+        "kshape_active",
+        "gamma",
+        "",
+        "gamma, the shape factor of the Gaussian active force-length",
+        0.5,
+        Range::POSITIVE,
+    ),
+    field(
+        "kshape_passive",
+        "kPE",
+        "",
+        "k^PE, the exponential shape factor of the passive force-length",
+        4.0,
+        KSHAPE_PASSIVE_RANGE,
+    )
+    .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
+    field(
+        "damping",
+        "damping",
+        "",
+        "xi, the passive damping of the inverse force-velocity",
+        0.05,
+        Range {
+            lo: 0.0,
+            lo_open: false,
+            hi: f64::INFINITY,
+            hi_open: true,
+            expected: ">= 0",
+        },
+    ),
+    field(
+        "af",
+        "Af",
+        "",
+        "A_f, the force-velocity shape factor",
+        0.3,
+        Range::POSITIVE,
+    ),
+    field(
+        "flen",
+        "Flen",
+        "",
+        "F_len^M, the maximum normalized force when lengthening",
+        1.8,
+        FLEN_RANGE,
+    ),
 ];
 
 /// The field names, in order.
@@ -287,11 +451,37 @@ mod tests {
         assert!(p.validate().is_ok());
         assert_eq!(FIELDS[11], "kshape_passive");
         let bad = MuscleParams { flen: 1.0, ..p };
-        assert_eq!(bad.validate(), Err(ThelenError::InvalidParam { field: "flen", value: 1.0, expected: "> 1" }));
-        let bad = MuscleParams { kshape_passive: 710.0, ..p };
-        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "kshape_passive", .. })));
-        let bad = MuscleParams { damping: f64::NAN, ..p };
-        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "damping", expected: "finite", .. })));
+        assert_eq!(
+            bad.validate(),
+            Err(ThelenError::InvalidParam {
+                field: "flen",
+                value: 1.0,
+                expected: "> 1"
+            })
+        );
+        let bad = MuscleParams {
+            kshape_passive: 710.0,
+            ..p
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ThelenError::InvalidParam {
+                field: "kshape_passive",
+                ..
+            })
+        ));
+        let bad = MuscleParams {
+            damping: f64::NAN,
+            ..p
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ThelenError::InvalidParam {
+                field: "damping",
+                expected: "finite",
+                ..
+            })
+        ));
         assert!(MuscleParams { damping: 0.0, ..p }.validate().is_ok());
     }
 }

@@ -160,17 +160,24 @@ impl<'a> Signal<'a> {
 pub fn natural_cubic(times: &[f64], values: &[f64]) -> Vec<[f64; 4]> {
     let mut flat = vec![0.0; 4 * times.len().saturating_sub(1)];
     natural_cubic_into(times, values, &mut flat);
-    flat.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect()
+    flat.chunks_exact(4)
+        .map(|c| [c[0], c[1], c[2], c[3]])
+        .collect()
 }
 
 /// [`natural_cubic`] into `out` (`4 (K - 1)` values, piece after piece).
 pub fn natural_cubic_into(times: &[f64], values: &[f64], out: &mut [f64]) {
     let k = times.len();
-    assert!(k >= 2 && values.len() == k && out.len() == 4 * (k - 1), "natural_cubic: K >= 2 knots, K values, 4 (K - 1) outputs");
+    assert!(
+        k >= 2 && values.len() == k && out.len() == 4 * (k - 1),
+        "natural_cubic: K >= 2 knots, K values, 4 (K - 1) outputs"
+    );
     let h: Vec<f64> = (0..k - 1).map(|i| times[i + 1] - times[i]).collect();
     // each piece's slope, divided once (the same operation as in the sweep's right-hand side and
     // the linear coefficient, so the same bits; it halves the divisions, the costly part)
-    let slope: Vec<f64> = (0..k - 1).map(|i| (values[i + 1] - values[i]) / h[i]).collect();
+    let slope: Vec<f64> = (0..k - 1)
+        .map(|i| (values[i + 1] - values[i]) / h[i])
+        .collect();
     let mut m = vec![0.0; k];
     if k > 2 {
         let n = k - 2;

@@ -96,7 +96,12 @@ impl<M: Formulation> std::fmt::Debug for Muscles<M> {
 
 impl<M: Formulation> Muscles<M> {
     /// Muscles at `time` in the states `state`, integrated with `options` (one per muscle).
-    pub fn new(muscles: Vec<M>, options: Vec<Options>, state: Vec<[f64; 2]>, time: f64) -> Result<Self, StepError> {
+    pub fn new(
+        muscles: Vec<M>,
+        options: Vec<Options>,
+        state: Vec<[f64; 2]>,
+        time: f64,
+    ) -> Result<Self, StepError> {
         assert!(options.len() == muscles.len() && state.len() == muscles.len());
         let constants = muscles
             .iter()
@@ -149,7 +154,11 @@ impl<M: Formulation> Muscles<M> {
     /// Set each muscle's next step size (to continue a copy exactly as the original would).
     pub fn set_h_next(&mut self, h: &[f64]) -> Result<(), StepError> {
         if h.len() != self.len() || !h.iter().all(|&x| x >= 0.0 && x.is_finite()) {
-            let e = ThelenError::InvalidInput { field: "h_next", value: h.len() as f64, expected: "one finite step size >= 0 per muscle" };
+            let e = ThelenError::InvalidInput {
+                field: "h_next",
+                value: h.len() as f64,
+                expected: "one finite step size >= 0 per muscle",
+            };
             return Err((None, e));
         }
         self.h_next.copy_from_slice(h);
@@ -166,11 +175,22 @@ impl<M: Formulation> Muscles<M> {
     /// [0, 1] for opensim2), each fiber length finite and > 0.
     pub fn set_state(&mut self, state: Vec<[f64; 2]>, time: f64) -> Result<(), StepError> {
         if state.len() != self.muscles.len() {
-            let e = ThelenError::InvalidInput { field: "state", value: state.len() as f64, expected: "one (activation, fiber_length) per muscle" };
+            let e = ThelenError::InvalidInput {
+                field: "state",
+                value: state.len() as f64,
+                expected: "one (activation, fiber_length) per muscle",
+            };
             return Err((None, e));
         }
         if !time.is_finite() {
-            return Err((None, ThelenError::InvalidInput { field: "time", value: time, expected: "finite (s)" }));
+            return Err((
+                None,
+                ThelenError::InvalidInput {
+                    field: "time",
+                    value: time,
+                    expected: "finite (s)",
+                },
+            ));
         }
         for (i, y) in state.iter().enumerate() {
             // the inputs are checked at each step; here a harmless unit of 1 m, still
@@ -203,27 +223,60 @@ impl<M: Formulation> Muscles<M> {
         M::Lanes<1>: Sync,
     {
         if let Some((i, e)) = &self.failed {
-            let reason = format!("a previous step failed ({e}); set the state (or reset) before stepping again");
-            return Err((*i, ThelenError::Integration { t: self.time, reason, cause: None }));
+            let reason = format!(
+                "a previous step failed ({e}); set the state (or reset) before stepping again"
+            );
+            return Err((
+                *i,
+                ThelenError::Integration {
+                    t: self.time,
+                    reason,
+                    cause: None,
+                },
+            ));
         }
         let n = self.len();
         let t0 = self.time;
         let t1 = t0 + dt;
         if !(dt > 0.0 && dt.is_finite()) {
-            return Err((None, ThelenError::InvalidInput { field: "dt", value: dt, expected: "finite and > 0 (s)" }));
+            return Err((
+                None,
+                ThelenError::InvalidInput {
+                    field: "dt",
+                    value: dt,
+                    expected: "finite and > 0 (s)",
+                },
+            ));
         }
         if !(t1 > t0 && t1.is_finite()) {
-            return Err((None, ThelenError::InvalidInput { field: "dt", value: dt, expected: "large enough to advance the time (s) in double precision" }));
+            return Err((
+                None,
+                ThelenError::InvalidInput {
+                    field: "dt",
+                    value: dt,
+                    expected: "large enough to advance the time (s) in double precision",
+                },
+            ));
         }
-        for (name, c) in [("excitation", &excitation), ("mtu_length", &mtu_length), ("mtu_speed", &mtu_speed)] {
+        for (name, c) in [
+            ("excitation", &excitation),
+            ("mtu_length", &mtu_length),
+            ("mtu_speed", &mtu_speed),
+        ] {
             if !c.fits(n) {
-                let e = ThelenError::InvalidInput { field: name, value: c.0.len() as f64, expected: "one value, or one per muscle" };
+                let e = ThelenError::InvalidInput {
+                    field: name,
+                    value: c.0.len() as f64,
+                    expected: "one value, or one per muscle",
+                };
                 return Err((None, e));
             }
         }
         let nq = batch::sim_quantities::<M>();
         let q = wanted.len();
-        assert!(out.len() == q && wanted.iter().all(|&q| q < nq) && out.iter().all(|o| o.len() == n));
+        assert!(
+            out.len() == q && wanted.iter().all(|&q| q < nq) && out.iter().all(|o| o.len() == n)
+        );
         // the inputs, checked where the step starts and where it ends
         let w = &mut self.work;
         w.excitation.resize(n, [[0.0; 4]]);
@@ -235,7 +288,14 @@ impl<M: Formulation> Muscles<M> {
             let l1 = l + v * dt;
             if !(l1 > 0.0 && l1.is_finite()) {
                 let expected = "> 0 m at the step's end too (mtu_length + mtu_speed dt)";
-                return Err((Some(i), ThelenError::InvalidInput { field: "mtu_length", value: l1, expected }));
+                return Err((
+                    Some(i),
+                    ThelenError::InvalidInput {
+                        field: "mtu_length",
+                        value: l1,
+                        expected,
+                    },
+                ));
             }
             w.excitation[i] = [[u, 0.0, 0.0, 0.0]];
             w.mtu_length[i] = [[l, v, 0.0, 0.0]];
@@ -245,7 +305,11 @@ impl<M: Formulation> Muscles<M> {
         w.out.resize(n * q, 0.0);
         let times = [t0, t1];
         let light = batch::light_outputs::<M>(wanted); // (the states always are)
-        let slots = Slots { state: w.state.as_mut_ptr(), h_next: w.h_next.as_mut_ptr(), out: w.out.as_mut_ptr() };
+        let slots = Slots {
+            state: w.state.as_mut_ptr(),
+            h_next: w.h_next.as_mut_ptr(),
+            out: w.out.as_mut_ptr(),
+        };
         let next = AtomicUsize::new(0);
         let step = StepJobs {
             muscles: &self.muscles,
@@ -260,29 +324,47 @@ impl<M: Formulation> Muscles<M> {
         };
         // each thread integrates its own lanes, drawing the muscles from one counter (as
         // `batch::simulate_some`), and its solutions' storage goes round in `pool`
-        let threads = if self.serial { 1 } else { batch::lane_threads(n) };
-        let run_thread = |pool: Vec<[Vec<f64>; 2]>| -> (Stats, Option<StepError>, Vec<[Vec<f64>; 2]>) {
-            let pool = RefCell::new(pool);
-            // one thread alone counts the muscles itself (no atomic increment per muscle)
-            let mut source = Draw { jobs: step, pool: &pool, alone: (threads == 1).then_some(0) };
-            let mut total = Stats { h_next: f64::INFINITY, ..Stats::default() };
-            let mut first: Option<StepError> = None;
-            simulate::simulate_from(&mut source, &times, cancel, |i, sol| {
-                let r = step.conclude(i, &sol, light, wanted, slots, &mut total);
-                pool.borrow_mut().push([sol.activation, sol.fiber_length]);
-                if let Err(e) = r {
-                    if first.as_ref().is_none_or(|f| f.0 > Some(i)) {
-                        first = Some((Some(i), e));
-                    }
-                }
-            });
-            (total, first, pool.into_inner())
+        let threads = if self.serial {
+            1
+        } else {
+            batch::lane_threads(n)
         };
+        let run_thread =
+            |pool: Vec<[Vec<f64>; 2]>| -> (Stats, Option<StepError>, Vec<[Vec<f64>; 2]>) {
+                let pool = RefCell::new(pool);
+                // one thread alone counts the muscles itself (no atomic increment per muscle)
+                let mut source = Draw {
+                    jobs: step,
+                    pool: &pool,
+                    alone: (threads == 1).then_some(0),
+                };
+                let mut total = Stats {
+                    h_next: f64::INFINITY,
+                    ..Stats::default()
+                };
+                let mut first: Option<StepError> = None;
+                simulate::simulate_from(&mut source, &times, cancel, |i, sol| {
+                    let r = step.conclude(i, &sol, light, wanted, slots, &mut total);
+                    pool.borrow_mut().push([sol.activation, sol.fiber_length]);
+                    if let Err(e) = r {
+                        if first.as_ref().is_none_or(|f| f.0 > Some(i)) {
+                            first = Some((Some(i), e));
+                        }
+                    }
+                });
+                (total, first, pool.into_inner())
+            };
         let parts: Vec<(Stats, Option<StepError>, _)> = match threads {
             1 => vec![run_thread(std::mem::take(&mut w.pool))],
-            k => (0..k).into_par_iter().map(|_| run_thread(Vec::new())).collect(),
+            k => (0..k)
+                .into_par_iter()
+                .map(|_| run_thread(Vec::new()))
+                .collect(),
         };
-        let mut total = Stats { h_next: f64::INFINITY, ..Stats::default() };
+        let mut total = Stats {
+            h_next: f64::INFINITY,
+            ..Stats::default()
+        };
         let mut first: Option<StepError> = None;
         for (st, f, pool) in parts {
             if threads == 1 {
@@ -345,20 +427,41 @@ impl<'s, M: Formulation> StepJobs<'s, M> {
         let l = &self.mtu_length[i];
         Inputs {
             excitation: Signal::constant(&self.excitation[i]),
-            mtu_length: Signal { kind: Kind::Continuous, times: self.times, coef: l, initial: l[0][0] },
+            mtu_length: Signal {
+                kind: Kind::Continuous,
+                times: self.times,
+                coef: l,
+                initial: l[0][0],
+            },
         }
     }
 
     /// Muscle `i`'s solution over the step: its state, next step size and
     /// wanted quantities at the step's end into `slots`, its work into
     /// `total`; the error where it failed (as `batch::simulate_some` reports it).
-    fn conclude(&self, i: usize, sol: &Solution, light: bool, wanted: &[usize], slots: Slots, total: &mut Stats) -> Result<(), ThelenError> {
+    fn conclude(
+        &self,
+        i: usize,
+        sol: &Solution,
+        light: bool,
+        wanted: &[usize],
+        slots: Slots,
+        total: &mut Stats,
+    ) -> Result<(), ThelenError> {
         let (m, inputs) = (&self.muscles[i], self.inputs(i));
         let t = self.times[1];
         let (u, _) = inputs.excitation.at_sorted(t, &mut 0);
         let (lmt, vmt) = inputs.mtu_length.at_sorted(t, &mut 0);
         let mut vals = [0.0; MAX_OUTPUTS + batch::SIM_STATES_AND_INPUTS.len()];
-        let failure = batch::output_row(m, light, t, [sol.activation[1], sol.fiber_length[1]], [u, lmt, vmt], false, &mut vals);
+        let failure = batch::output_row(
+            m,
+            light,
+            t,
+            [sol.activation[1], sol.fiber_length[1]],
+            [u, lmt, vmt],
+            false,
+            &mut vals,
+        );
         // a result outside the domain is earlier than an integration failure (the states are NaN after that)
         if let Some(e) = failure {
             return Err(e);
@@ -393,7 +496,10 @@ impl<'s, M: Formulation> JobSource<'s, M> for Draw<'s, '_, M> {
     fn next(&mut self) -> Option<(usize, Result<simulate::Job<'s, M>, ThelenError>)> {
         let i = self.skip()?;
         let j = &self.jobs;
-        let options = Options { h_init: j.h_next[i], ..j.options[i] };
+        let options = Options {
+            h_init: j.h_next[i],
+            ..j.options[i]
+        };
         Some((i, Ok((j.muscles[i], j.inputs(i), j.state[i], options))))
     }
     fn skip(&mut self) -> Option<usize> {

@@ -29,7 +29,17 @@ fn ln_polynomial_is_within_one_ulp_of_the_c_library() {
             }
         }
     }
-    for x in [1.0, 2.0, 0.5, std::f64::consts::SQRT_2, 1e-4, f64::MIN_POSITIVE, 5e-324, f64::MAX, 1.0 + f64::EPSILON] {
+    for x in [
+        1.0,
+        2.0,
+        0.5,
+        std::f64::consts::SQRT_2,
+        1e-4,
+        f64::MIN_POSITIVE,
+        5e-324,
+        f64::MAX,
+        1.0 + f64::EPSILON,
+    ] {
         let (got, want) = (ln_polynomial(x), x.ln());
         if want == 0.0 {
             assert_eq!(got, 0.0, "{x}");

@@ -156,11 +156,26 @@ fn step_lanes_equals_step_bit_for_bit() {
             err: [0.0; 2],
         };
         let mut got = [blank; L];
-        let mut ends = LaneEnds { y0: [[0.0; L]; 2], y1: [[0.0; L]; 2], err: [[0.0; L]; 2] };
-        let failed = step_lanes::<2, L, _>(&mut Osc(w), &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut got, &mut ends);
+        let mut ends = LaneEnds {
+            y0: [[0.0; L]; 2],
+            y1: [[0.0; L]; 2],
+            err: [[0.0; L]; 2],
+        };
+        let failed = step_lanes::<2, L, _>(
+            &mut Osc(w),
+            &live,
+            &t0,
+            &y0,
+            &f0,
+            &t1,
+            &mut n_fev,
+            &mut got,
+            &mut ends,
+        );
         // the error test of every lane at once, each with its own tolerances and controller state
         let rtol: [f64; L] = std::array::from_fn(|_| 10f64.powf(-3.0 - 6.0 * u()));
-        let atol: [[f64; L]; 2] = std::array::from_fn(|_| std::array::from_fn(|_| 10f64.powf(-4.0 - 6.0 * u())));
+        let atol: [[f64; L]; 2] =
+            std::array::from_fn(|_| std::array::from_fn(|_| 10f64.powf(-4.0 - 6.0 * u())));
         let beta: [f64; L] = std::array::from_fn(|i| [0.04, 0.0, 0.08, 0.04, 0.2][i]);
         let ln_err_old: [f64; L] = std::array::from_fn(|_| -9.2 + 9.0 * u());
         let verdicts = verdict_lanes(&rtol, &atol, &beta, &ln_err_old, &ends);
@@ -178,10 +193,21 @@ fn step_lanes_equals_step_bit_for_bit() {
             assert_eq!(got[i], want);
             assert_eq!(n_fev[i], 6);
             for n in 0..2 {
-                assert_eq!((ends.y0[n][i], ends.y1[n][i], ends.err[n][i]), (want.y0[n], want.y1[n], want.err[n]));
+                assert_eq!(
+                    (ends.y0[n][i], ends.y1[n][i], ends.err[n][i]),
+                    (want.y0[n], want.y1[n], want.err[n])
+                );
             }
             let atol_i = [atol[0][i], atol[1][i]];
-            let alone = verdict(rtol[i], &atol_i, beta[i], ln_err_old[i], &want.y0, &want.y1, &want.err);
+            let alone = verdict(
+                rtol[i],
+                &atol_i,
+                beta[i],
+                ln_err_old[i],
+                &want.y0,
+                &want.y1,
+                &want.err,
+            );
             assert_eq!(verdicts[i], alone);
             assert_eq!(alone.err, want.error_norm(rtol[i], &atol_i));
             assert_eq!(alone.ln_err, ln_polynomial(alone.err));

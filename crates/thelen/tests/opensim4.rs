@@ -6,7 +6,9 @@
 use thelen::formulation::LaneKernel;
 use thelen::lanes::{Vectors, NSWITCH};
 use thelen::opensim4::curves::*;
-use thelen::opensim4::equilibrium::{equilibrium_fiber_length, opensim_equilibrium, residual, OpenSimStatus};
+use thelen::opensim4::equilibrium::{
+    equilibrium_fiber_length, opensim_equilibrium, residual, OpenSimStatus,
+};
 use thelen::opensim4::lanes::MuscleLanes;
 use thelen::opensim4::muscle::{activation_rate, fiber_kinetics, fiber_velocity};
 use thelen::opensim4::{Muscle, MuscleParams};
@@ -99,7 +101,10 @@ fn force_velocity_inverse_pieces() {
             // calcfvInv inverts v
             for &vt in &[-0.9 * g, -0.1, 0.0, 0.05, 0.3] {
                 let fv = force_velocity(vt, a, fal, af, flen, th, 1e-12, 100).unwrap();
-                assert!((v(fv * big_a).0 - vt).abs() < 1e-11, "a {a} fal {fal} v {vt}");
+                assert!(
+                    (v(fv * big_a).0 - vt).abs() < 1e-11,
+                    "a {a} fal {fal} v {vt}"
+                );
             }
         }
     }
@@ -140,7 +145,11 @@ fn kernel_equals_the_scalar_equations() {
             let (p, m) = (&ps[i], &ms[i]);
             exc[i] = 1.4 * u() - 0.2;
             y[0][i] = 1.2 * u() - 0.1;
-            y[1][i] = if u() < 0.1 { m.min_fiber_length * (0.5 + 0.5 * u()) } else { p.optimal_fiber_length * (0.3 + 1.5 * u()) };
+            y[1][i] = if u() < 0.1 {
+                m.min_fiber_length * (0.5 + 0.5 * u())
+            } else {
+                p.optimal_fiber_length * (0.3 + 1.5 * u())
+            };
             lmt[i] = p.tendon_slack_length * (0.97 + 0.15 * u()) + y[1][i] * (0.8 + 0.2 * u());
         }
         let r = ml.rates(&exc, &y, &lmt, &vmt);
@@ -156,7 +165,12 @@ fn kernel_equals_the_scalar_equations() {
             let e = (r.d[1][i] - dl).abs() / (unit * (1.0 + (dl / unit).abs()));
             worst = worst.max(e);
             let da = activation_rate(m, exc[i], y[0][i]);
-            assert!((r.d[0][i] - da).abs() <= 1e-13 * (1.0 + da.abs()), "{} {}", r.d[0][i], da);
+            assert!(
+                (r.d[0][i] - da).abs() <= 1e-13 * (1.0 + da.abs()),
+                "{} {}",
+                r.d[0][i],
+                da
+            );
             // switch 0 is F - A: its sign is the velocity's (outside the clamp)
             if !k.clamped && (k.force - k.activation * k.fal).abs() > 1e-9 {
                 assert_eq!(r.g[0][i] > 0.0, dl > 0.0);
@@ -171,8 +185,16 @@ fn kernel_equals_the_scalar_equations() {
 fn same(a: &Solution, b: &Solution) {
     assert_eq!(a.stats, b.stats);
     assert_eq!(a.status, b.status);
-    for (x, y) in a.activation.iter().zip(&b.activation).chain(a.fiber_length.iter().zip(&b.fiber_length)) {
-        assert!(x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()), "{x} {y}");
+    for (x, y) in a
+        .activation
+        .iter()
+        .zip(&b.activation)
+        .chain(a.fiber_length.iter().zip(&b.fiber_length))
+    {
+        assert!(
+            x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()),
+            "{x} {y}"
+        );
     }
 }
 
@@ -185,27 +207,57 @@ fn lockstep_equals_single_at_every_width() {
     let ps: Vec<MuscleParams> = (0..n).map(|_| random_muscle(&mut u)).collect();
     let ut: Vec<f64> = (0..=10).map(|i| 0.05 * i as f64).collect();
     let lt: Vec<f64> = (0..=25).map(|i| 0.02 * i as f64).collect();
-    let ucs: Vec<Vec<[f64; 4]>> = (0..n).map(|_| (0..10).map(|_| [1.3 * u() - 0.1, 0.0, 0.0, 0.0]).collect()).collect();
+    let ucs: Vec<Vec<[f64; 4]>> = (0..n)
+        .map(|_| (0..10).map(|_| [1.3 * u() - 0.1, 0.0, 0.0, 0.0]).collect())
+        .collect();
     let lcs: Vec<Vec<[f64; 4]>> = ps
         .iter()
         .map(|p| {
             let base = p.tendon_slack_length + p.optimal_fiber_length * (0.9 + 0.2 * u());
             let amp = p.optimal_fiber_length * 0.2 * u();
-            (0..25).map(|k| [base + amp * (k as f64).sin(), amp * (((k + 1) as f64).sin() - (k as f64).sin()) / 0.02, 0.0, 0.0]).collect()
+            (0..25)
+                .map(|k| {
+                    [
+                        base + amp * (k as f64).sin(),
+                        amp * (((k + 1) as f64).sin() - (k as f64).sin()) / 0.02,
+                        0.0,
+                        0.0,
+                    ]
+                })
+                .collect()
         })
         .collect();
     let t_out: Vec<f64> = (0..=50).map(|i| 0.01 * i as f64).collect();
     let jobs: Vec<_> = (0..n)
         .map(|i| {
-            let mut opts = Options { rtol: 1e-7, atol: [1e-9, 1e-11], ..Default::default() };
+            let mut opts = Options {
+                rtol: 1e-7,
+                atol: [1e-9, 1e-11],
+                ..Default::default()
+            };
             if i % 11 == 4 {
                 opts.max_steps = 3;
             }
             let inputs = Inputs {
-                excitation: Signal { kind: Kind::Steps, times: &ut, coef: &ucs[i], initial: ucs[i][0][0] },
-                mtu_length: Signal { kind: Kind::Continuous, times: &lt, coef: &lcs[i], initial: lcs[i][0][0] },
+                excitation: Signal {
+                    kind: Kind::Steps,
+                    times: &ut,
+                    coef: &ucs[i],
+                    initial: ucs[i][0][0],
+                },
+                mtu_length: Signal {
+                    kind: Kind::Continuous,
+                    times: &lt,
+                    coef: &lcs[i],
+                    initial: lcs[i][0][0],
+                },
             };
-            (Muscle::new(&ps[i]), inputs, [0.05, ps[i].optimal_fiber_length], opts)
+            (
+                Muscle::new(&ps[i]),
+                inputs,
+                [0.05, ps[i].optimal_fiber_length],
+                opts,
+            )
         })
         .collect();
     let mut lockstep: Vec<Option<Solution>> = vec![None; n];
@@ -247,7 +299,11 @@ fn equilibrium_rule() {
                 continue;
             }
             let kin = fiber_kinetics(&m, a, e.fiber_length, lmt);
-            assert!(kin.norm_fiber_velocity.abs() < 1e-9, "a {a} lmt {lmt} v {}", kin.norm_fiber_velocity);
+            assert!(
+                kin.norm_fiber_velocity.abs() < 1e-9,
+                "a {a} lmt {lmt} v {}",
+                kin.norm_fiber_velocity
+            );
         }
     }
     assert!(n_clamped > 0);
@@ -264,7 +320,12 @@ fn opensim_initialisation() {
         assert_eq!(e.status, OpenSimStatus::Converged);
         let exact = equilibrium_fiber_length(&m, 0.3, lmt).unwrap().fiber_length;
         // with mtu_speed 0 both are the isometric root (OpenSim to its force tolerance)
-        assert!((e.fiber_length - exact).abs() < 1e-7 * exact, "{} {}", e.fiber_length, exact);
+        assert!(
+            (e.fiber_length - exact).abs() < 1e-7 * exact,
+            "{} {}",
+            e.fiber_length,
+            exact
+        );
     }
     let e = opensim_equilibrium(&m, 0.3, 0.24, 0.0);
     assert_eq!(e.status, OpenSimStatus::MinimumLength);

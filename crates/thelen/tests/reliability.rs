@@ -15,15 +15,71 @@ fn refused(e: Result<(), ThelenError>, want: &str) -> bool {
 #[test]
 fn parameters_without_a_double_precision_curve_are_refused() {
     let p = MuscleParams::default();
-    assert!(refused(MuscleParams { optimal_fiber_length: 5e-324, ..p }.validate(), "optimal_fiber_length"));
-    assert!(refused(MuscleParams { activation_time_constant: 1e-310, ..p }.validate(), "activation_time_constant"));
-    assert!(refused(MuscleParams { kshape_passive: 1e-17, ..p }.validate(), "kshape_passive"));
-    assert!(refused(MuscleParams { fmax_tendon_strain: 1e-12, ..p }.validate(), "fmax_tendon_strain"));
-    assert!(MuscleParams { fmax_tendon_strain: 1e-9, kshape_passive: 1e-8, damping: 0.0, ..p }.validate().is_ok());
+    assert!(refused(
+        MuscleParams {
+            optimal_fiber_length: 5e-324,
+            ..p
+        }
+        .validate(),
+        "optimal_fiber_length"
+    ));
+    assert!(refused(
+        MuscleParams {
+            activation_time_constant: 1e-310,
+            ..p
+        }
+        .validate(),
+        "activation_time_constant"
+    ));
+    assert!(refused(
+        MuscleParams {
+            kshape_passive: 1e-17,
+            ..p
+        }
+        .validate(),
+        "kshape_passive"
+    ));
+    assert!(refused(
+        MuscleParams {
+            fmax_tendon_strain: 1e-12,
+            ..p
+        }
+        .validate(),
+        "fmax_tendon_strain"
+    ));
+    assert!(MuscleParams {
+        fmax_tendon_strain: 1e-9,
+        kshape_passive: 1e-8,
+        damping: 0.0,
+        ..p
+    }
+    .validate()
+    .is_ok());
     let q = opensim4::MuscleParams::default();
-    assert!(refused(opensim4::MuscleParams { optimal_fiber_length: 5e-324, ..q }.validate(), "optimal_fiber_length"));
-    assert!(refused(opensim4::MuscleParams { fmax_tendon_strain: 1e-12, ..q }.validate(), "fmax_tendon_strain"));
-    assert!(refused(opensim4::MuscleParams { kshape_passive: 1e-17, ..q }.validate(), "kshape_passive"));
+    assert!(refused(
+        opensim4::MuscleParams {
+            optimal_fiber_length: 5e-324,
+            ..q
+        }
+        .validate(),
+        "optimal_fiber_length"
+    ));
+    assert!(refused(
+        opensim4::MuscleParams {
+            fmax_tendon_strain: 1e-12,
+            ..q
+        }
+        .validate(),
+        "fmax_tendon_strain"
+    ));
+    assert!(refused(
+        opensim4::MuscleParams {
+            kshape_passive: 1e-17,
+            ..q
+        }
+        .validate(),
+        "kshape_passive"
+    ));
 }
 
 #[test]
@@ -31,8 +87,14 @@ fn the_opensim4_scan_ends() {
     // was: no return (1e302 scan steps of 0.05 l0, or steps of 0 for a subnormal l0)
     for p in [
         opensim4::MuscleParams::default(),
-        opensim4::MuscleParams { optimal_fiber_length: 1e-300, ..Default::default() },
-        opensim4::MuscleParams { fmax_tendon_strain: 1e-9, ..Default::default() },
+        opensim4::MuscleParams {
+            optimal_fiber_length: 1e-300,
+            ..Default::default()
+        },
+        opensim4::MuscleParams {
+            fmax_tendon_strain: 1e-9,
+            ..Default::default()
+        },
     ] {
         let m = opensim4::Muscle::new(&p);
         for lmt in [1e300, 1e30, 0.3] {
@@ -49,12 +111,29 @@ fn the_opensim4_scan_ends() {
 
 #[test]
 fn a_result_with_a_non_finite_quantity_is_an_error_naming_it() {
-    let m = thelen::Muscle::new(&MuscleParams { max_isometric_force: 1e308, ..Default::default() });
+    let m = thelen::Muscle::new(&MuscleParams {
+        max_isometric_force: 1e308,
+        ..Default::default()
+    });
     let mut out = [0.0; 40];
-    let e = m.evaluate(1.0, 0.1, 0.4, f64::NAN, 0.0, &mut out).unwrap_err();
-    assert!(matches!(e, ThelenError::InvalidInput { field: "tendon_force", .. }), "{e}");
+    let e = m
+        .evaluate(1.0, 0.1, 0.4, f64::NAN, 0.0, &mut out)
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ThelenError::InvalidInput {
+                field: "tendon_force",
+                ..
+            }
+        ),
+        "{e}"
+    );
     // and an equilibrium there is refused
-    assert!(matches!(m.checked_equilibrium(1.0, 0.4), Err(ThelenError::NoEquilibrium { .. })));
+    assert!(matches!(
+        m.checked_equilibrium(1.0, 0.4),
+        Err(ThelenError::NoEquilibrium { .. })
+    ));
 }
 
 #[test]

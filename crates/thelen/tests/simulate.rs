@@ -158,17 +158,48 @@ fn shared_batch_is_bit_for_bit_whatever_the_threads() {
     let times: Vec<f64> = (0..=20).map(|i| i as f64 * 0.025).collect();
     let n = 75;
     let coefs: Vec<Vec<[f64; 4]>> = (0..n)
-        .map(|i| (0..20).map(|k| [0.05 + 0.9 * (((i * 7 + k * 3) % 10) as f64) / 9.0, 0.0, 0.0, 0.0]).collect())
+        .map(|i| {
+            (0..20)
+                .map(|k| {
+                    [
+                        0.05 + 0.9 * (((i * 7 + k * 3) % 10) as f64) / 9.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                    ]
+                })
+                .collect()
+        })
         .collect();
     let mtu_c: Vec<[[f64; 4]; 1]> = (0..n)
-        .map(|i| [[if i % 31 == 5 { -1.0 } else { 0.29 + 0.0002 * i as f64 }, 0.0, 0.0, 0.0]])
+        .map(|i| {
+            [[
+                if i % 31 == 5 {
+                    -1.0
+                } else {
+                    0.29 + 0.0002 * i as f64
+                },
+                0.0,
+                0.0,
+                0.0,
+            ]]
+        })
         .collect();
     let jobs: Vec<Job<Muscle>> = (0..n)
         .map(|i| Job {
-            muscle: Muscle::new(&MuscleParams { max_isometric_force: 3000.0 + 10.0 * i as f64, ..soleus() }),
-            inputs: Inputs { excitation: steps(&times, &coefs[i], 0.05), mtu_length: Signal::constant(&mtu_c[i]) },
+            muscle: Muscle::new(&MuscleParams {
+                max_isometric_force: 3000.0 + 10.0 * i as f64,
+                ..soleus()
+            }),
+            inputs: Inputs {
+                excitation: steps(&times, &coefs[i], 0.05),
+                mtu_length: Signal::constant(&mtu_c[i]),
+            },
             initial: [f64::NAN, f64::NAN],
-            options: Options { rtol: 1e-7, ..Options::default() },
+            options: Options {
+                rtol: 1e-7,
+                ..Options::default()
+            },
         })
         .collect();
     let t_out: Vec<f64> = (0..=50).map(|i| i as f64 * 0.01).collect();
@@ -176,7 +207,11 @@ fn shared_batch_is_bit_for_bit_whatever_the_threads() {
     let (one, status1) = run_status(&jobs, &t_out, 1);
     for threads in [2, 3] {
         let (many, status) = run_status(&jobs, &t_out, threads);
-        let bits = |b: &Vec<Vec<f64>>| b.iter().map(|q| q.iter().map(|x| x.to_bits()).collect::<Vec<_>>()).collect::<Vec<_>>();
+        let bits = |b: &Vec<Vec<f64>>| {
+            b.iter()
+                .map(|q| q.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+                .collect::<Vec<_>>()
+        };
         assert_eq!(bits(&one), bits(&many), "{threads} threads");
         assert_eq!(format!("{status1:?}"), format!("{status:?}"));
     }
@@ -190,20 +225,31 @@ fn shared_batch_is_bit_for_bit_whatever_the_threads() {
     // a muscle alone gives its row of the batch
     let (alone, _) = run_status(&jobs[40..41], &t_out, 1);
     for q in 0..batch::sim_quantities::<Muscle>() {
-        let same = alone[q].iter().zip(&one[q][40 * nt..41 * nt]).all(|(x, y)| x.to_bits() == y.to_bits());
+        let same = alone[q]
+            .iter()
+            .zip(&one[q][40 * nt..41 * nt])
+            .all(|(x, y)| x.to_bits() == y.to_bits());
         assert!(same, "quantity {q}");
     }
 }
 
-type Status = Vec<(thelen::simulate::Stats, Result<(), thelen::error::ThelenError>)>;
+type Status = Vec<(
+    thelen::simulate::Stats,
+    Result<(), thelen::error::ThelenError>,
+)>;
 
 /// [`run`] that returns each muscle's stats and status too, failures included.
 fn run_status(jobs: &[Job<Muscle>], t_out: &[f64], threads: usize) -> (Vec<Vec<f64>>, Status) {
     let n = jobs.len();
-    let mut bufs: Vec<Vec<f64>> = (0..batch::sim_quantities::<Muscle>()).map(|_| vec![0.0; n * t_out.len()]).collect();
+    let mut bufs: Vec<Vec<f64>> = (0..batch::sim_quantities::<Muscle>())
+        .map(|_| vec![0.0; n * t_out.len()])
+        .collect();
     let status = {
         let mut out: Vec<&mut [f64]> = bufs.iter_mut().map(|b| b.as_mut_slice()).collect();
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
         pool.install(|| batch::simulate_many(jobs, t_out, &mut out, &batch::NEVER))
     };
     (bufs, status)

@@ -40,8 +40,16 @@ pub fn verdict<const N: usize>(
     let e = error_norm(rtol, atol, y0, y1, err);
     let ln_err = ln_polynomial(e);
     let expo1 = 0.2 - 0.75 * beta;
-    let x = if e <= 1.0 { expo1 * ln_err - beta * ln_err_old } else { expo1 * ln_err };
-    Verdict { err: e, ln_err, fac: exp_polynomial(x) }
+    let x = if e <= 1.0 {
+        expo1 * ln_err - beta * ln_err_old
+    } else {
+        expo1 * ln_err
+    };
+    Verdict {
+        err: e,
+        ln_err,
+        fac: exp_polynomial(x),
+    }
 }
 
 impl<const N: usize> Dopri5<N> {
@@ -112,7 +120,15 @@ impl<const N: usize> Dopri5<N> {
     /// The [`Verdict`] on the attempt `st` of segment `seg`.
     #[inline(always)]
     pub fn verdict(&self, seg: &Segment<N>, st: &Step<N>) -> Verdict {
-        verdict(self.rtol, &self.atol, self.beta, seg.ln_err_old, &st.y0, &st.y1, &st.err)
+        verdict(
+            self.rtol,
+            &self.atol,
+            self.beta,
+            seg.ln_err_old,
+            &st.y0,
+            &st.y1,
+            &st.err,
+        )
     }
 
     /// [`Dopri5::conclude`] given the attempt's [`Verdict`] (which

@@ -44,10 +44,22 @@ pub fn verdict_lanes<const N: usize, const L: usize>(
     let (mut err, mut ln_err, mut fac) = ([0.0; L], [0.0; L], [0.0; L]);
     for i in 0..L {
         let at = |a: &[[f64; L]; N]| -> [f64; N] { std::array::from_fn(|n| a[n][i]) };
-        let v = verdict(rtol[i], &at(atol), beta[i], ln_err_old[i], &at(&ends.y0), &at(&ends.y1), &at(&ends.err));
+        let v = verdict(
+            rtol[i],
+            &at(atol),
+            beta[i],
+            ln_err_old[i],
+            &at(&ends.y0),
+            &at(&ends.y1),
+            &at(&ends.err),
+        );
         (err[i], ln_err[i], fac[i]) = (v.err, v.ln_err, v.fac);
     }
-    std::array::from_fn(|i| Verdict { err: err[i], ln_err: ln_err[i], fac: fac[i] })
+    std::array::from_fn(|i| Verdict {
+        err: err[i],
+        ln_err: ln_err[i],
+        fac: fac[i],
+    })
 }
 
 /// [`super::Dopri5::step`] for `L` independent problems at once, the stages of

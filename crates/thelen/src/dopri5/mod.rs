@@ -58,10 +58,10 @@
 
 use core::fmt;
 
-pub mod tableau;
 mod control;
 mod lanes;
 mod step;
+pub mod tableau;
 pub use control::{verdict, Attempt, Verdict};
 pub use lanes::{step_lanes, verdict_lanes, LaneEnds, LaneRhs};
 pub use step::{error_norm, Step};

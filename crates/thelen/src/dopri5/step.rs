@@ -83,7 +83,13 @@ impl<const N: usize> Step<N> {
 /// (see [`Step::error_norm`]), written without branches (a component with
 /// zero error adds zero) so that [`super::verdict_lanes`] vectorizes it.
 #[inline(always)]
-pub fn error_norm<const N: usize>(rtol: f64, atol: &[f64; N], y0: &[f64; N], y1: &[f64; N], err: &[f64; N]) -> f64 {
+pub fn error_norm<const N: usize>(
+    rtol: f64,
+    atol: &[f64; N],
+    y0: &[f64; N],
+    y1: &[f64; N],
+    err: &[f64; N],
+) -> f64 {
     if N == 0 {
         return 0.0;
     }

@@ -50,7 +50,13 @@ pub fn solve_bracketed(
 /// unique root in [lo, y]. With y > x0 the same holds when `mono` proves r
 /// decreasing on [lo, y]; otherwise r(x0) is evaluated and the rule applied as
 /// written.
-pub(super) fn start(pb: &Problem, activation: f64, lo: f64, hi: f64, n: &mut u32) -> Result<f64, ThelenError> {
+pub(super) fn start(
+    pb: &Problem,
+    activation: f64,
+    lo: f64,
+    hi: f64,
+    n: &mut u32,
+) -> Result<f64, ThelenError> {
     let l0 = pb.m.p.optimal_fiber_length;
     let cap = SCAN_STEP * l0;
     let x0 = l0.clamp(lo, hi);

@@ -174,7 +174,6 @@ impl<const L: usize> Lanes<L> {
     }
 }
 
-
 /// The iteration of [`solve_group`], for every lane: Newton's iteration from
 /// the first guess, then one probe beyond the converged Newton point. A lane
 /// ends with a root (`root` not NaN) only when that root is **certified** to

@@ -20,7 +20,7 @@
 //! 3.x process on Windows drew for its first muscle.
 
 use crate::opensim4::curves::{
-    active_force_length, active_force_length_slope, clamp_activation, force_velocity_inverse,
+    active_force_length, active_force_length_slope, clamp_activation,
     passive_force_length_slope_with, passive_force_length_with, tendon_force_length_slope_with,
     tendon_force_length_with,
 };
@@ -60,42 +60,10 @@ impl Default for MsvcRand {
     }
 }
 
-/// 3.x `calcfvInv`: the force-velocity multiplier at normalized fiber
-/// velocity `v` by Newton's method on F from F = a f_AL, as 4.x's
-/// `calcfvInv` iterates (`crate::opensim4::curves::force_velocity`; at most
-/// `max_iterations`, until |v(F) - v| < `tolerance`); F / (a f_AL),
-/// **not** clamped at 0, or None where it does not converge (3.x then
-/// uses 0 in the initialisation).
-#[allow(clippy::too_many_arguments)] // calcfvInv's arguments, as opensim4's force_velocity
-pub fn force_velocity_3x(
-    norm_fiber_velocity: f64,
-    activation: f64,
-    active_force_length: f64,
-    af: f64,
-    flen: f64,
-    threshold: f64,
-    tolerance: f64,
-    max_iterations: u32,
-) -> Option<f64> {
-    let a_fal = activation * active_force_length;
-    let mut f = a_fal;
-    let mut err = f64::INFINITY;
-    let mut iter = 0;
-    while err.abs() >= tolerance && iter < max_iterations {
-        let (v, dv) =
-            force_velocity_inverse(f, activation, active_force_length, af, flen, threshold);
-        err = v - norm_fiber_velocity;
-        if dv.abs() > SIGNIFICANT_REAL {
-            f -= err / dv;
-        }
-        iter += 1;
-    }
-    if err.abs() < tolerance {
-        Some(f / a_fal)
-    } else {
-        None
-    }
-}
+/// 3.x `calcfvInv`: the force-velocity multiplier by 4.x's Newton
+/// iteration, **not** clamped at 0, or None where it does not converge
+/// (3.x then uses 0 in the initialisation).
+pub use crate::opensim4::curves::force_velocity_unclamped as force_velocity_3x;
 
 /// `computeInitialFiberEquilibrium` of OpenSim 3.0-3.3 at activation
 /// `activation` (clamped to [a_min, 1]: 3.x writes the clamped value back

@@ -203,6 +203,32 @@ pub fn force_velocity(
     tolerance: f64,
     max_iterations: u32,
 ) -> Option<f64> {
+    force_velocity_unclamped(
+        norm_fiber_velocity,
+        activation,
+        active_force_length,
+        af,
+        flen,
+        threshold,
+        tolerance,
+        max_iterations,
+    )
+    .map(|fv| fv.max(0.0))
+}
+
+/// [`force_velocity`] without the clamp at 0: F / A where the Newton
+/// iteration converges (OpenSim 3.x's `calcfvInv`, `docs/opensim3.md` §4).
+#[allow(clippy::too_many_arguments)]
+pub fn force_velocity_unclamped(
+    norm_fiber_velocity: f64,
+    activation: f64,
+    active_force_length: f64,
+    af: f64,
+    flen: f64,
+    threshold: f64,
+    tolerance: f64,
+    max_iterations: u32,
+) -> Option<f64> {
     let a_fal = activation * active_force_length;
     let mut f = a_fal;
     let mut err = f64::INFINITY;
@@ -217,7 +243,7 @@ pub fn force_velocity(
         iter += 1;
     }
     if err.abs() < tolerance {
-        Some((f / a_fal).max(0.0))
+        Some(f / a_fal)
     } else {
         None
     }

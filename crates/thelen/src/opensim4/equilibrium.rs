@@ -310,13 +310,23 @@ pub trait OpenSimInit: crate::formulation::Formulation {
     /// `MuscleCannotEquilibrate`) or a result (3.x warns and goes on).
     const FAILURE_IS_ERROR: bool;
     /// The initialisation at (activation, muscle-tendon length, speed).
-    fn opensim_equilibrium(&self, activation: f64, mtu_length: f64, mtu_speed: f64) -> OpenSimEquilibrium;
+    fn opensim_equilibrium(
+        &self,
+        activation: f64,
+        mtu_length: f64,
+        mtu_speed: f64,
+    ) -> OpenSimEquilibrium;
 }
 
 impl OpenSimInit for Muscle {
     const OPENSIM: &'static str = "OpenSim 4.6";
     const FAILURE_IS_ERROR: bool = true;
-    fn opensim_equilibrium(&self, activation: f64, mtu_length: f64, mtu_speed: f64) -> OpenSimEquilibrium {
+    fn opensim_equilibrium(
+        &self,
+        activation: f64,
+        mtu_length: f64,
+        mtu_speed: f64,
+    ) -> OpenSimEquilibrium {
         opensim_equilibrium(self, activation, mtu_length, mtu_speed)
     }
 }
@@ -448,7 +458,13 @@ pub fn opensim_equilibrium(
             } else {
                 // stagnated: approach from the other side
                 // SimTK's sign: 1, -1, or 0 (also for NaN, unlike f64::signum)
-                let sign = if delta > 0.0 { 1.0 } else if delta < 0.0 { -1.0 } else { 0.0 };
+                let sign = if delta > 0.0 {
+                    1.0
+                } else if delta < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                };
                 l = l_prev - sign * f64::EPSILON.sqrt();
                 step = 0.0;
             }

@@ -25,8 +25,8 @@
 
 use super::curves::{EXP_KTOE_1, FTOE, KTOE};
 use super::muscle::Muscle;
-use crate::formulation::LaneKernel;
 use crate::fastmath::exp_polynomial;
+use crate::formulation::LaneKernel;
 use crate::lanes::{Rates, NSWITCH};
 
 /// `L` muscles' constants, one array per quantity.

@@ -61,15 +61,32 @@ const FIBER_VELOCITY: usize = 21;
 const ACTIVATION_RATE: usize = 38;
 const FIBER_STIFFNESS_ALONG: usize = 26;
 const MUSCLE_STIFFNESS: usize = 28;
-const _: () = assert!(matches!(OUTPUTS[FIBER_STIFFNESS_ALONG].as_bytes(), b"fiber_stiffness_along_tendon"));
-const _: () = assert!(matches!(OUTPUTS[MUSCLE_STIFFNESS].as_bytes(), b"muscle_stiffness"));
-const _: () = assert!(matches!(OUTPUTS[ACTIVATION_RATE].as_bytes(), b"activation_rate"));
-const _: () = assert!(matches!(OUTPUTS[FIBER_VELOCITY].as_bytes(), b"fiber_velocity"));
+const _: () = assert!(matches!(
+    OUTPUTS[FIBER_STIFFNESS_ALONG].as_bytes(),
+    b"fiber_stiffness_along_tendon"
+));
+const _: () = assert!(matches!(
+    OUTPUTS[MUSCLE_STIFFNESS].as_bytes(),
+    b"muscle_stiffness"
+));
+const _: () = assert!(matches!(
+    OUTPUTS[ACTIVATION_RATE].as_bytes(),
+    b"activation_rate"
+));
+const _: () = assert!(matches!(
+    OUTPUTS[FIBER_VELOCITY].as_bytes(),
+    b"fiber_velocity"
+));
 
 /// The evaluated state admits an answer: a tendon of length >= 0 and a
 /// finite fiber velocity (the active force-length has not underflowed).
 #[inline(always)]
-fn in_domain(tendon_length: f64, fiber_velocity: f64, lm: f64, lmt: f64) -> Result<(), ThelenError> {
+fn in_domain(
+    tendon_length: f64,
+    fiber_velocity: f64,
+    lm: f64,
+    lmt: f64,
+) -> Result<(), ThelenError> {
     if tendon_length < 0.0 {
         return Err(short_mtu(lmt));
     }
@@ -91,7 +108,14 @@ pub fn check_state(
     excitation: Option<f64>,
     mtu_speed: f64,
 ) -> Result<(), ThelenError> {
-    check_state_of(false, activation, fiber_length, mtu_length, excitation, mtu_speed)
+    check_state_of(
+        false,
+        activation,
+        fiber_length,
+        mtu_length,
+        excitation,
+        mtu_speed,
+    )
 }
 
 impl Formulation for Muscle {
@@ -141,7 +165,8 @@ impl Formulation for Muscle {
             !(1.0 - x * x > 0.0)
         };
         check_finite(&OUTPUTS, out, |k| {
-            (k == ACTIVATION_RATE && u.is_nan()) || ((k == FIBER_STIFFNESS_ALONG || k == MUSCLE_STIFFNESS) && right_angle())
+            (k == ACTIVATION_RATE && u.is_nan())
+                || ((k == FIBER_STIFFNESS_ALONG || k == MUSCLE_STIFFNESS) && right_angle())
         })
     }
     #[inline(always)]
@@ -164,7 +189,15 @@ impl Formulation for Muscle {
     /// The fiber velocity's chain alone (`muscle::fiber_kinetics`): no
     /// stiffnesses, energies or powers.
     #[inline(always)]
-    fn evaluate_light(&self, a: f64, lm: f64, lmt: f64, u: f64, vmt: f64, out: &mut [f64]) -> Result<(), ThelenError> {
+    fn evaluate_light(
+        &self,
+        a: f64,
+        lm: f64,
+        lmt: f64,
+        u: f64,
+        vmt: f64,
+        out: &mut [f64],
+    ) -> Result<(), ThelenError> {
         check_state(a, lm, lmt, Some(u), vmt)?;
         let k = muscle::fiber_kinetics(self, a, lm, lmt);
         let v = muscle::fiber_velocity(self, &k);
@@ -183,7 +216,11 @@ impl Formulation for Muscle {
             k.fse * p.max_isometric_force,
             k.fal,
             k.fpe,
-            if k.clamped { 0.0 } else { k.norm_fiber_velocity },
+            if k.clamped {
+                0.0
+            } else {
+                k.norm_fiber_velocity
+            },
             v,
         ]
         .into_iter()

@@ -7,8 +7,8 @@
 //! Names, order and one-line comments follow `python/thelen/reference_opensim4.py`.
 
 use super::curves::{
-    active_force_length, clamp_activation, force_velocity_inverse, linear_stiffness, passive_force_length_with,
-    tendon_force_length_with, toe_strain,
+    active_force_length, clamp_activation, force_velocity_inverse, linear_stiffness,
+    passive_force_length_with, tendon_force_length_with, toe_strain,
 };
 use super::curves::{EXP_KTOE_1, FTOE, KTOE};
 use super::params::{MuscleParams, SIGNIFICANT_REAL};
@@ -154,7 +154,13 @@ pub fn fiber_kinetics(m: &Muscle, activation: f64, fiber_length: f64, mtu_length
 }
 
 #[inline(always)]
-fn kinetics_with(m: &Muscle, activation: f64, fiber_length: f64, mtu_length: f64, pennation: (f64, f64, f64)) -> Kinetics {
+fn kinetics_with(
+    m: &Muscle,
+    activation: f64,
+    fiber_length: f64,
+    mtu_length: f64,
+    pennation: (f64, f64, f64),
+) -> Kinetics {
     let p = &m.p;
     let a = clamp_activation(activation, p.minimum_activation); // a_bar
     let l = fiber_length.max(m.min_fiber_length); // l_used
@@ -286,8 +292,22 @@ pub fn evaluate(
     };
     let tendon_force = k.fse * f_max;
     // the energies as OpenSim 4.6 reports them (see `fiber_potential_energy`)
-    let pe_fiber = fiber_potential_energy(l, p.fmax_muscle_strain, p.kshape_passive, m.exp_kshape_passive, f_max, p.optimal_fiber_length);
-    let pe_tendon = tendon_potential_energy_with(k.tendon_strain, m.toe_strain, m.k_lin, m.toe_energy, f_max, p.tendon_slack_length);
+    let pe_fiber = fiber_potential_energy(
+        l,
+        p.fmax_muscle_strain,
+        p.kshape_passive,
+        m.exp_kshape_passive,
+        f_max,
+        p.optimal_fiber_length,
+    );
+    let pe_tendon = tendon_potential_energy_with(
+        k.tendon_strain,
+        m.toe_strain,
+        m.k_lin,
+        m.toe_energy,
+        f_max,
+        p.tendon_slack_length,
+    );
     [
         a,
         l,
@@ -355,11 +375,20 @@ pub fn series_stiffness(k_fiber_along: f64, k_tendon: f64) -> f64 {
 /// normalized length belongs), so it is 0 for every fiber shorter than
 /// 1 m; this reproduces it (`fiber_length` in m).
 #[inline]
-pub fn fiber_potential_energy(fiber_length: f64, fmax_muscle_strain: f64, kshape_passive: f64, exp_kpe: f64, f_max: f64, l0: f64) -> f64 {
+pub fn fiber_potential_energy(
+    fiber_length: f64,
+    fmax_muscle_strain: f64,
+    kshape_passive: f64,
+    exp_kpe: f64,
+    f_max: f64,
+    l0: f64,
+) -> f64 {
     let x = fiber_length;
     if x > 1.0 {
         let y = (kshape_passive / fmax_muscle_strain) * (x - 1.0);
-        f_max * l0 * ((1.0 / (exp_kpe - 1.0)) * (fmax_muscle_strain / kshape_passive) * (y.exp_m1() - y))
+        f_max
+            * l0
+            * ((1.0 / (exp_kpe - 1.0)) * (fmax_muscle_strain / kshape_passive) * (y.exp_m1() - y))
     } else {
         0.0
     }
@@ -368,8 +397,16 @@ pub fn fiber_potential_energy(fiber_length: f64, fmax_muscle_strain: f64, kshape
 /// The energy stored in the tendon, J: F_max l_s times the integral of
 /// f_SE from 0 to the strain (the toe, then the line).
 #[inline]
-pub fn tendon_potential_energy(tendon_strain: f64, fmax_tendon_strain: f64, f_max: f64, lts: f64) -> f64 {
-    let (e_toe, k_lin) = (toe_strain(fmax_tendon_strain), linear_stiffness(fmax_tendon_strain));
+pub fn tendon_potential_energy(
+    tendon_strain: f64,
+    fmax_tendon_strain: f64,
+    f_max: f64,
+    lts: f64,
+) -> f64 {
+    let (e_toe, k_lin) = (
+        toe_strain(fmax_tendon_strain),
+        linear_stiffness(fmax_tendon_strain),
+    );
     tendon_potential_energy_with(tendon_strain, e_toe, k_lin, toe_energy(e_toe), f_max, lts)
 }
 
@@ -388,7 +425,14 @@ pub fn toe_energy(e_toe: f64) -> f64 {
 
 /// [`tendon_potential_energy`] with the per-muscle constants computed once.
 #[inline(always)]
-pub fn tendon_potential_energy_with(tendon_strain: f64, e_toe: f64, k_lin: f64, toe_energy: f64, f_max: f64, lts: f64) -> f64 {
+pub fn tendon_potential_energy_with(
+    tendon_strain: f64,
+    e_toe: f64,
+    k_lin: f64,
+    toe_energy: f64,
+    f_max: f64,
+    lts: f64,
+) -> f64 {
     let x = tendon_strain;
     let pe = if x > e_toe {
         let d = x - e_toe;

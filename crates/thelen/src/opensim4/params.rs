@@ -5,8 +5,8 @@
 
 use crate::error::ThelenError;
 use crate::params::{
-    defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_FLOOR, KSHAPE_PASSIVE_RANGE, MUSCLE_STRAIN_FLOOR, NORMAL, PENNATION_RANGE,
-    TENDON_STRAIN_FLOOR,
+    defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_FLOOR, KSHAPE_PASSIVE_RANGE,
+    MUSCLE_STRAIN_FLOOR, NORMAL, PENNATION_RANGE, TENDON_STRAIN_FLOOR,
 };
 
 /// One muscle's parameters, in the order of [`TABLE`] (which `python/thelen/params.py` takes through `thelen._core`).
@@ -53,12 +53,33 @@ pub const SIGNIFICANT_REAL: f64 = 2.0097183471152322e-14;
 /// angle (tested to equal `0.1f64.acos()`).
 pub const ACOS_0_1: f64 = 1.4706289056333368;
 
-const fn field(name: &'static str, symbol: &'static str, unit: &'static str, description: &'static str, default: f64, range: Range) -> Field {
-    Field { name, symbol, unit, description, default, range, floor: f64::MIN_POSITIVE, floor_expected: NORMAL }
+const fn field(
+    name: &'static str,
+    symbol: &'static str,
+    unit: &'static str,
+    description: &'static str,
+    default: f64,
+    range: Range,
+) -> Field {
+    Field {
+        name,
+        symbol,
+        unit,
+        description,
+        default,
+        range,
+        floor: f64::MIN_POSITIVE,
+        floor_expected: NORMAL,
+    }
 }
 
-const TIME_CONSTANT_RANGE: Range =
-    Range { lo: SIGNIFICANT_REAL, lo_open: false, hi: f64::INFINITY, hi_open: true, expected: ">= SignificantReal (2.0e-14 s)" };
+const TIME_CONSTANT_RANGE: Range = Range {
+    lo: SIGNIFICANT_REAL,
+    lo_open: false,
+    hi: f64::INFINITY,
+    hi_open: true,
+    expected: ">= SignificantReal (2.0e-14 s)",
+};
 
 /// The parameters of the `"opensim4"` formulation, in the order of the
 /// struct's fields: OpenSim 4.6's defaults and the rules it enforces when
@@ -66,27 +87,149 @@ const TIME_CONSTANT_RANGE: Range =
 /// < 1`; `fv_linear_extrap_threshold` must also be > 1/flen (checked by
 /// [`MuscleParams::validate`]).
 pub const TABLE: [Field; 16] = [
-    field("max_isometric_force", "F0", "N", "F_max, the maximum isometric force", 1000.0, Range::POSITIVE),
-    field("optimal_fiber_length", "l0", "m", "l_o, the optimal fiber length", 0.1, Range::POSITIVE),
-    field("tendon_slack_length", "lTs", "m", "l_s, the tendon slack length", 0.2, Range::POSITIVE),
-    field("pennation_angle_at_optimal", "alpha0", "rad", "alpha_o, the pennation angle at the optimal fiber length", 0.0, PENNATION_RANGE),
-    field("activation_time_constant", "tau_act", "s", "tau_a, the activation time constant", 0.015, TIME_CONSTANT_RANGE),
-    field("deactivation_time_constant", "tau_deact", "s", "tau_d, the deactivation time constant", 0.05, TIME_CONSTANT_RANGE),
-    field("max_contraction_velocity", "vmax", "l0/s", "v_max, the maximum contraction velocity", 10.0, Range::POSITIVE),
-    field("minimum_activation", "a_min", "", "a_min: the activation is clamped to [a_min, 1] inside the model", 0.01,
-        Range { lo: 0.01, lo_open: false, hi: 1.0, hi_open: true, expected: "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)" }),
-    field("fmax_tendon_strain", "eps0T", "", "eps_0^T, the tendon strain at the maximum isometric force", 0.04, Range::POSITIVE)
-        .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
-    field("fmax_muscle_strain", "eps0M", "", "eps_0^M, the passive fiber strain at the maximum isometric force", 0.6, Range::POSITIVE)
-        .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
-    field("kshape_active", "gamma", "", "gamma, the shape factor of the Gaussian active force-length", 0.45, Range::POSITIVE),
-    field("kshape_passive", "kPE", "", "k_PE, the exponential shape factor of the passive force-length", 5.0, KSHAPE_PASSIVE_RANGE)
-        .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
-    field("af", "Af", "", "A_f, the force-velocity shape factor", 0.25, Range::POSITIVE),
-    field("flen", "Flen", "", "F_len, the maximum normalized force when lengthening", 1.4, FLEN_RANGE),
-    field("fv_linear_extrap_threshold", "fv_thresh", "", "theta: the force-velocity inverse is linear above theta F_len a f_AL (> 1/flen)", 0.95, Range::POSITIVE),
-    field("maximum_pennation_angle", "phi_max", "rad", "phi_max, the largest pennation angle", ACOS_0_1,
-        Range { lo: 0.0, lo_open: false, hi: std::f64::consts::FRAC_PI_2, hi_open: false, expected: "in [0, pi/2] rad" }),
+    field(
+        "max_isometric_force",
+        "F0",
+        "N",
+        "F_max, the maximum isometric force",
+        1000.0,
+        Range::POSITIVE,
+    ),
+    field(
+        "optimal_fiber_length",
+        "l0",
+        "m",
+        "l_o, the optimal fiber length",
+        0.1,
+        Range::POSITIVE,
+    ),
+    field(
+        "tendon_slack_length",
+        "lTs",
+        "m",
+        "l_s, the tendon slack length",
+        0.2,
+        Range::POSITIVE,
+    ),
+    field(
+        "pennation_angle_at_optimal",
+        "alpha0",
+        "rad",
+        "alpha_o, the pennation angle at the optimal fiber length",
+        0.0,
+        PENNATION_RANGE,
+    ),
+    field(
+        "activation_time_constant",
+        "tau_act",
+        "s",
+        "tau_a, the activation time constant",
+        0.015,
+        TIME_CONSTANT_RANGE,
+    ),
+    field(
+        "deactivation_time_constant",
+        "tau_deact",
+        "s",
+        "tau_d, the deactivation time constant",
+        0.05,
+        TIME_CONSTANT_RANGE,
+    ),
+    field(
+        "max_contraction_velocity",
+        "vmax",
+        "l0/s",
+        "v_max, the maximum contraction velocity",
+        10.0,
+        Range::POSITIVE,
+    ),
+    field(
+        "minimum_activation",
+        "a_min",
+        "",
+        "a_min: the activation is clamped to [a_min, 1] inside the model",
+        0.01,
+        Range {
+            lo: 0.01,
+            lo_open: false,
+            hi: 1.0,
+            hi_open: true,
+            expected: "in [0.01, 1) (OpenSim 4.6 refuses less than 0.01)",
+        },
+    ),
+    field(
+        "fmax_tendon_strain",
+        "eps0T",
+        "",
+        "eps_0^T, the tendon strain at the maximum isometric force",
+        0.04,
+        Range::POSITIVE,
+    )
+    .with_floor(TENDON_STRAIN_FLOOR.0, TENDON_STRAIN_FLOOR.1),
+    field(
+        "fmax_muscle_strain",
+        "eps0M",
+        "",
+        "eps_0^M, the passive fiber strain at the maximum isometric force",
+        0.6,
+        Range::POSITIVE,
+    )
+    .with_floor(MUSCLE_STRAIN_FLOOR.0, MUSCLE_STRAIN_FLOOR.1),
+    field(
+        "kshape_active",
+        "gamma",
+        "",
+        "gamma, the shape factor of the Gaussian active force-length",
+        0.45,
+        Range::POSITIVE,
+    ),
+    field(
+        "kshape_passive",
+        "kPE",
+        "",
+        "k_PE, the exponential shape factor of the passive force-length",
+        5.0,
+        KSHAPE_PASSIVE_RANGE,
+    )
+    .with_floor(KSHAPE_PASSIVE_FLOOR.0, KSHAPE_PASSIVE_FLOOR.1),
+    field(
+        "af",
+        "Af",
+        "",
+        "A_f, the force-velocity shape factor",
+        0.25,
+        Range::POSITIVE,
+    ),
+    field(
+        "flen",
+        "Flen",
+        "",
+        "F_len, the maximum normalized force when lengthening",
+        1.4,
+        FLEN_RANGE,
+    ),
+    field(
+        "fv_linear_extrap_threshold",
+        "fv_thresh",
+        "",
+        "theta: the force-velocity inverse is linear above theta F_len a f_AL (> 1/flen)",
+        0.95,
+        Range::POSITIVE,
+    ),
+    field(
+        "maximum_pennation_angle",
+        "phi_max",
+        "rad",
+        "phi_max, the largest pennation angle",
+        ACOS_0_1,
+        Range {
+            lo: 0.0,
+            lo_open: false,
+            hi: std::f64::consts::FRAC_PI_2,
+            hi_open: false,
+            expected: "in [0, pi/2] rad",
+        },
+    ),
 ];
 
 /// The field names, in order.
@@ -193,11 +336,39 @@ mod tests {
         assert_eq!(p.to_array(), DEFAULTS);
         assert!(p.validate().is_ok());
         assert_eq!(FIELDS[14], "fv_linear_extrap_threshold");
-        let bad = MuscleParams { fv_linear_extrap_threshold: 0.5, ..p };
-        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "fv_linear_extrap_threshold", .. })));
-        let bad = MuscleParams { minimum_activation: 0.009, ..p };
-        assert!(matches!(bad.validate(), Err(ThelenError::InvalidParam { field: "minimum_activation", .. })));
-        assert!(MuscleParams { maximum_pennation_angle: std::f64::consts::FRAC_PI_2, ..p }.validate().is_ok());
-        assert!(MuscleParams { activation_time_constant: SIGNIFICANT_REAL, ..p }.validate().is_ok());
+        let bad = MuscleParams {
+            fv_linear_extrap_threshold: 0.5,
+            ..p
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ThelenError::InvalidParam {
+                field: "fv_linear_extrap_threshold",
+                ..
+            })
+        ));
+        let bad = MuscleParams {
+            minimum_activation: 0.009,
+            ..p
+        };
+        assert!(matches!(
+            bad.validate(),
+            Err(ThelenError::InvalidParam {
+                field: "minimum_activation",
+                ..
+            })
+        ));
+        assert!(MuscleParams {
+            maximum_pennation_angle: std::f64::consts::FRAC_PI_2,
+            ..p
+        }
+        .validate()
+        .is_ok());
+        assert!(MuscleParams {
+            activation_time_constant: SIGNIFICANT_REAL,
+            ..p
+        }
+        .validate()
+        .is_ok());
     }
 }

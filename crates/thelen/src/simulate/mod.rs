@@ -44,12 +44,12 @@
 //!   width. The event lM = w lands the state exactly on w.
 #![allow(clippy::needless_range_loop)] // index loops over lanes and switching functions
 
+use crate::batch::{cancelled, Cancel, NEVER};
 use crate::curves::{EPSILON, EXTRAP};
 use crate::dopri5::{
-    step_lanes, verdict_lanes, Attempt, Begin, Control, Dopri5, Dopri5Error, LaneEnds, LaneRhs, Segment, SegmentEnd,
-    Step, Verdict,
+    step_lanes, verdict_lanes, Attempt, Begin, Control, Dopri5, Dopri5Error, LaneEnds, LaneRhs,
+    Segment, SegmentEnd, Step, Verdict,
 };
-use crate::batch::{cancelled, Cancel, NEVER};
 use crate::error::ThelenError;
 use crate::formulation::{Formulation, LaneKernel};
 use crate::lanes::PieceLanes;
@@ -136,7 +136,12 @@ pub struct Solution {
 impl Solution {
     /// No output times (nothing allocated).
     fn empty() -> Self {
-        Solution { activation: Vec::new(), fiber_length: Vec::new(), stats: Stats::default(), status: Ok(()) }
+        Solution {
+            activation: Vec::new(),
+            fiber_length: Vec::new(),
+            stats: Stats::default(),
+            status: Ok(()),
+        }
     }
 }
 
@@ -206,9 +211,15 @@ pub fn simulate_one<M: Formulation>(
 ) -> Solution {
     let mut out = None;
     let jobs = [(*m, *inputs, initial, *opts)];
-    simulate_lanes::<M, 1, _, _>(&mut Slice { jobs: &jobs, next: 0 }, t_out, &NEVER, |_, sol| {
-        out = Some(sol)
-    });
+    simulate_lanes::<M, 1, _, _>(
+        &mut Slice {
+            jobs: &jobs,
+            next: 0,
+        },
+        t_out,
+        &NEVER,
+        |_, sol| out = Some(sol),
+    );
     out.expect("one job, one solution")
 }
 
@@ -229,7 +240,11 @@ pub const LANES: usize = 8;
 /// [`crate::lanes::MuscleLanes::rates`], which the compiler vectorizes. A muscle that ends
 /// makes room for the next job. A lane's arithmetic does not depend on the
 /// other lanes: every muscle gets the same bits as alone ([`simulate`]).
-pub fn simulate_many<M: Formulation, F: FnMut(usize, Solution)>(jobs: &[Job<M>], t_out: &[f64], emit: F) {
+pub fn simulate_many<M: Formulation, F: FnMut(usize, Solution)>(
+    jobs: &[Job<M>],
+    t_out: &[f64],
+    emit: F,
+) {
     simulate_many_on(Vectors::Best, jobs, t_out, emit)
 }
 
@@ -242,7 +257,13 @@ pub fn simulate_many_until<M: Formulation, F: FnMut(usize, Solution)>(
     cancel: &Cancel,
     emit: F,
 ) {
-    dispatch(Vectors::Best, &mut Slice { jobs, next: 0 }, t_out, cancel, emit)
+    dispatch(
+        Vectors::Best,
+        &mut Slice { jobs, next: 0 },
+        t_out,
+        cancel,
+        emit,
+    )
 }
 
 /// [`simulate_many_until`] on the muscles `source` hands out, one at a time
@@ -307,7 +328,12 @@ impl<'a, M: Formulation> JobSource<'a, M> for Slice<'_, 'a, M> {
 }
 
 /// [`simulate_many`] with the lanes compiled for `v`.
-pub fn simulate_many_on<M: Formulation, F: FnMut(usize, Solution)>(v: Vectors, jobs: &[Job<M>], t_out: &[f64], emit: F) {
+pub fn simulate_many_on<M: Formulation, F: FnMut(usize, Solution)>(
+    v: Vectors,
+    jobs: &[Job<M>],
+    t_out: &[f64],
+    emit: F,
+) {
     dispatch(v, &mut Slice { jobs, next: 0 }, t_out, &NEVER, emit)
 }
 
@@ -360,7 +386,13 @@ unsafe fn simulate_avx2<'a, M: Formulation, S: JobSource<'a, M>, F: FnMut(usize,
 }
 
 #[inline(always)]
-fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: FnMut(usize, Solution)>(
+fn simulate_lanes<
+    'a,
+    M: Formulation,
+    const L: usize,
+    S: JobSource<'a, M>,
+    F: FnMut(usize, Solution),
+>(
     jobs: &mut S,
     t_out: &'a [f64],
     cancel: &Cancel,
@@ -374,7 +406,12 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
     let (mut ul, mut ll) = (PieceLanes::<L>::default(), PieceLanes::<L>::default());
     let nan_solution = |status| {
         let n = t_out.len();
-        Solution { activation: vec![f64::NAN; n], fiber_length: vec![f64::NAN; n], stats: Stats::default(), status }
+        Solution {
+            activation: vec![f64::NAN; n],
+            fiber_length: vec![f64::NAN; n],
+            stats: Stats::default(),
+            status,
+        }
     };
     let mut drained = false;
     // the idle lanes whose inputs are set to their harmless state already
@@ -388,7 +425,11 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
         k: [[0.0; 2]; 7],
         err: [0.0; 2],
     }; L];
-    let mut ends = LaneEnds { y0: [[0.0; L]; 2], y1: [[0.0; L]; 2], err: [[0.0; L]; 2] };
+    let mut ends = LaneEnds {
+        y0: [[0.0; L]; 2],
+        y1: [[0.0; L]; 2],
+        err: [[0.0; L]; 2],
+    };
     loop {
         if cancelled(cancel) {
             // every muscle not finished ends here, interrupted (its states so far are kept)
@@ -481,9 +522,12 @@ fn simulate_lanes<'a, M: Formulation, const L: usize, S: JobSource<'a, M>, F: Fn
             g: [[0.0; L]; NSWITCH],
             lmt: [0.0; L],
         };
-        let failed = step_lanes::<2, L, _>(&mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut steps, &mut ends);
+        let failed = step_lanes::<2, L, _>(
+            &mut rhs, &live, &t0, &y0, &f0, &t1, &mut n_fev, &mut steps, &mut ends,
+        );
         // the error test and the step-size controller of every lane at once
-        let (mut rtol, mut atol, mut beta, mut ln_err_old) = ([1.0; L], [[1.0; L]; 2], [0.0; L], [0.0; L]);
+        let (mut rtol, mut atol, mut beta, mut ln_err_old) =
+            ([1.0; L], [[1.0; L]; 2], [0.0; L], [0.0; L]);
         for i in 0..L {
             if let Some(r) = runs[i].as_ref().filter(|r| !r.idle) {
                 (rtol[i], beta[i]) = (r.solver.rtol, r.solver.beta);

@@ -2,7 +2,11 @@
 //! lockstep lanes of [`super::simulate_many`]: knot-to-knot segments, the
 //! model's kinks located as events ([`locate`], the switching functions'
 //! [`Signs`]), the outputs at the requested times.
-#![allow(clippy::needless_range_loop, clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)] // index loops; the event callback's context; NaN-aware comparisons
+#![allow(
+    clippy::needless_range_loop,
+    clippy::too_many_arguments,
+    clippy::neg_cmp_op_on_partial_ord
+)] // index loops; the event callback's context; NaN-aware comparisons
 
 use super::*;
 
@@ -76,7 +80,10 @@ impl Signs {
                 neg[i] |= ((g[k][i] < -SWITCH_TOL) as u16) << k;
             }
         }
-        std::array::from_fn(|i| Signs { pos: pos[i], neg: neg[i] })
+        std::array::from_fn(|i| Signs {
+            pos: pos[i],
+            neg: neg[i],
+        })
     }
 
     /// The sign of function `k`: 1, -1, or 0 where it has none.
@@ -112,8 +119,16 @@ impl Signs {
 /// negative length (the unit shorter than the fiber's projection).
 pub(super) fn domain_error(y: &[f64; 2], lmt: f64) -> ThelenError {
     if !(y[1] > 0.0 && y[1].is_finite() && y[0].is_finite()) {
-        let (field, value) = if y[0].is_finite() { ("fiber_length", y[1]) } else { ("activation", y[0]) };
-        return ThelenError::InvalidInput { field, value, expected: "finite (and a fiber length > 0 m) during the simulation" };
+        let (field, value) = if y[0].is_finite() {
+            ("fiber_length", y[1])
+        } else {
+            ("activation", y[0])
+        };
+        return ThelenError::InvalidInput {
+            field,
+            value,
+            expected: "finite (and a fiber length > 0 m) during the simulation",
+        };
     }
     ThelenError::InvalidInput {
         field: "mtu_length",
@@ -172,7 +187,11 @@ pub(super) struct Alone<'a, M: Formulation> {
 
 impl<M: Formulation> Alone<'_, M> {
     /// The derivatives and switching functions at (s, y).
-    pub(super) fn rates(&self, s: f64, y: &[f64; 2]) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
+    pub(super) fn rates(
+        &self,
+        s: f64,
+        y: &[f64; 2],
+    ) -> (Result<[f64; 2], ThelenError>, [f64; NSWITCH]) {
         let (u, _) = self.u.eval(&[s]);
         let (lmt, vmt) = self.l.eval(&[s]);
         let r = self.m.rates(&u, &[[y[0]], [y[1]]], &lmt, &vmt);
@@ -227,7 +246,13 @@ impl<'a, M: Formulation> Run<'a, M> {
             t_end: f64::NAN,
             next_knot: 0,
             solver: Dopri5::<2>::with_atol(opts.rtol, opts.atol),
-            track: Track { signs: Signs::default(), pending: None, landed: None, next_out: 1, sol: Solution::empty() },
+            track: Track {
+                signs: Signs::default(),
+                pending: None,
+                landed: None,
+                next_out: 1,
+                sol: Solution::empty(),
+            },
             t: f64::NAN,
             y: initial,
             h_next: 0.0,
@@ -263,7 +288,12 @@ impl<'a, M: Formulation> Run<'a, M> {
             v.clear();
             v.resize(n_out, f64::NAN);
         }
-        let mut sol = Solution { activation, fiber_length, stats: Stats::default(), status: Ok(()) };
+        let mut sol = Solution {
+            activation,
+            fiber_length,
+            stats: Stats::default(),
+            status: Ok(()),
+        };
         match constants {
             Some(c) => self.alone.m = *c,
             None => self.alone.m.set(0, m),
@@ -278,7 +308,11 @@ impl<'a, M: Formulation> Run<'a, M> {
         // while shortening, and the same forces act on it: the floor is the
         // opensim2 muscle width, or opensim4's clamped l_min)
         let floor = m.fiber_floor();
-        let initial = if floor > 0.0 && initial[1] < floor { [initial[0], floor] } else { initial };
+        let initial = if floor > 0.0 && initial[1] < floor {
+            [initial[0], floor]
+        } else {
+            initial
+        };
         if n_out > 0 {
             let t_start = t_out[0];
             t_end = t_out[n_out - 1];
@@ -309,7 +343,13 @@ impl<'a, M: Formulation> Run<'a, M> {
         self.t_end = t_end;
         self.next_knot = 0;
         self.solver = solver;
-        self.track = Track { signs: Signs::default(), pending: None, landed: None, next_out: 1, sol };
+        self.track = Track {
+            signs: Signs::default(),
+            pending: None,
+            landed: None,
+            next_out: 1,
+            sol,
+        };
         self.t = t;
         self.y = initial;
         self.h_next = 0.0;
@@ -365,7 +405,10 @@ impl<'a, M: Formulation> Run<'a, M> {
                     // the next knot segment: its input pieces (the signs at its start below)
                     // the first knot after t: the knots are sorted and t only moves
                     // forward, so an index that moves forward finds it (O(1) per segment)
-                    while self.segment_end(self.next_knot).is_some_and(|k| k <= self.t) {
+                    while self
+                        .segment_end(self.next_knot)
+                        .is_some_and(|k| k <= self.t)
+                    {
                         self.next_knot += 1;
                     }
                     let Some(tb) = self.segment_end(self.next_knot) else {
@@ -458,7 +501,12 @@ impl<'a, M: Formulation> Run<'a, M> {
 
     /// Takes the stages of the attempt in flight; `g1` are the switching
     /// functions at its end (the last stage, FSAL).
-    pub(super) fn take(&mut self, st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>, g1: &[f64; NSWITCH], s1: Signs) {
+    pub(super) fn take(
+        &mut self,
+        st: Result<(&Step<2>, Verdict), Dopri5Error<ThelenError>>,
+        g1: &[f64; NSWITCH],
+        s1: Signs,
+    ) {
         let at = self.attempt.take().unwrap();
         let seg = self.seg.as_mut().unwrap();
         let (alone, track) = (&self.alone, &mut self.track);
@@ -552,12 +600,22 @@ pub(super) fn finish_stats(sol: &mut Solution, solver: &Dopri5<2>) {
 
 pub(super) fn integration_error(e: Dopri5Error<ThelenError>) -> ThelenError {
     let (t, reason, cause) = match e {
-        Dopri5Error::StepSizeUnderflow { t, h } => (t, format!("step size underflow (h = {h:e} s)"), None),
-        Dopri5Error::TooManySteps { t, max_steps } => {
-            (t, format!("more than {max_steps} steps (raise max_steps or loosen rtol)"), None)
+        Dopri5Error::StepSizeUnderflow { t, h } => {
+            (t, format!("step size underflow (h = {h:e} s)"), None)
         }
-        Dopri5Error::NonFiniteDerivative { t } => (t, "the state derivative is not finite".into(), None),
-        Dopri5Error::Domain { t, error } => (t, format!("the state left the valid domain: {error}"), Some(Box::new(error))),
+        Dopri5Error::TooManySteps { t, max_steps } => (
+            t,
+            format!("more than {max_steps} steps (raise max_steps or loosen rtol)"),
+            None,
+        ),
+        Dopri5Error::NonFiniteDerivative { t } => {
+            (t, "the state derivative is not finite".into(), None)
+        }
+        Dopri5Error::Domain { t, error } => (
+            t,
+            format!("the state left the valid domain: {error}"),
+            Some(Box::new(error)),
+        ),
         other => (f64::NAN, format!("{other:?}"), None),
     };
     ThelenError::Integration { t, reason, cause }
