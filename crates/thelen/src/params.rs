@@ -155,7 +155,7 @@ pub const fn defaults<const N: usize>(table: &[Field; N]) -> [f64; N] {
     out
 }
 
-const fn field(
+pub(crate) const fn field(
     name: &'static str,
     symbol: &'static str,
     unit: &'static str,

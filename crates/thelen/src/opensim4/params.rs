@@ -5,8 +5,8 @@
 
 use crate::error::ThelenError;
 use crate::params::{
-    defaults, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_FLOOR, KSHAPE_PASSIVE_RANGE,
-    MUSCLE_STRAIN_FLOOR, NORMAL, PENNATION_RANGE, TENDON_STRAIN_FLOOR,
+    defaults, field, names, Field, Range, FLEN_RANGE, KSHAPE_PASSIVE_FLOOR, KSHAPE_PASSIVE_RANGE,
+    MUSCLE_STRAIN_FLOOR, PENNATION_RANGE, TENDON_STRAIN_FLOOR,
 };
 
 /// One muscle's parameters, in the order of [`TABLE`] (which `python/thelen/params.py` takes through `thelen._core`).
@@ -52,26 +52,6 @@ pub const SIGNIFICANT_REAL: f64 = 2.0097183471152322e-14;
 /// acos(0.1), rad (84.26 degrees): OpenSim 4.6's default maximum pennation
 /// angle (tested to equal `0.1f64.acos()`).
 pub const ACOS_0_1: f64 = 1.4706289056333368;
-
-const fn field(
-    name: &'static str,
-    symbol: &'static str,
-    unit: &'static str,
-    description: &'static str,
-    default: f64,
-    range: Range,
-) -> Field {
-    Field {
-        name,
-        symbol,
-        unit,
-        description,
-        default,
-        range,
-        floor: f64::MIN_POSITIVE,
-        floor_expected: NORMAL,
-    }
-}
 
 const TIME_CONSTANT_RANGE: Range = Range {
     lo: SIGNIFICANT_REAL,
